@@ -8,11 +8,11 @@ view="left" | "right", lidar=None)``. It exposes ``max_disparity`` (px) and
 """
 
 from lsn.matching import cost_volume, guidance, hourglass, layers, regression  # noqa: F401
-from lsn.matching.cost_volume import ConcatVolume, concat_volume
+from lsn.matching.cost_volume import ConcatVolume, concat_volume, concat_volume_conv
 from lsn.matching.guidance import gaussian_modulation, hint_plane, pool_hints
 from lsn.matching.hourglass import Hourglass, HourglassHead
 from lsn.matching.regression import DisparityRegression, disparity_regression
 
 __all__ = ["ConcatVolume", "DisparityRegression", "Hourglass", "HourglassHead",
-           "concat_volume", "disparity_regression", "gaussian_modulation", "hint_plane",
+           "concat_volume", "concat_volume_conv", "disparity_regression", "gaussian_modulation", "hint_plane",
            "pool_hints"]

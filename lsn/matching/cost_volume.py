@@ -94,3 +94,131 @@ class ConcatVolume(nn.Module):
 
     def extra_repr(self) -> str:
         return f"planes={self.planes}"
+
+
+def concat_volume_conv(reference: Tensor, other: Tensor, weight: Tensor, planes: int,
+                       view: View = "left", extra: Tensor | None = None,
+                       bias: Tensor | None = None) -> Tensor:
+    """The first 3x3x3 convolution of the concatenation volume, without building the volume.
+
+    Equals ``conv(concat_volume(reference, other, planes, view, extra))`` for the 3D
+    convolution ``conv`` of :mod:`lsn.matching.layers` (stride 1, padding 1) with this
+    ``weight`` and ``bias``, but never stores the ``2C``-channel volume (552 MB for the
+    paper's model at 384x1248); only the ``C_out``-channel output. The volume is linear in
+    the features and each half is a function of two image coordinates only: the reference
+    half is ``F_ref(y, x)`` masked by ``x >= d`` and the other half is ``F_oth(y, x - d)``
+    (left view). So the convolution of the reference half at ``(y, x, d)`` is one of five
+    2D convolutions of ``F_ref``, chosen by ``x - d`` (how many taps the mask cuts), and
+    that of the other half is one 2D convolution of ``F_oth`` (its taps summed along the
+    diagonals ``j - k``), read at column ``x - d``. Both are 2D work at 1/4 resolution plus
+    one gather. Where the zero padding of the volume's borders breaks this (the first and
+    last disparity planes, and the column where the other view leaves the image), the
+    values are recomputed by a true 3D convolution of thin slabs of the volume. The right
+    view is the left one mirrored (features and kernel flipped along x).
+
+    Args:
+        reference, other: features (B, C, h, w), as for :func:`concat_volume`.
+        weight: (C_out, 2C + E, 3, 3, 3) in PyTorch's ``(k_D, k_H, k_W)`` kernel layout.
+        planes: D, the number of disparity planes.
+        view: ``"left"`` or ``"right"``.
+        extra: optional (B, E, h, w, D) channels after the two halves (a hint plane).
+        bias: optional (C_out,).
+
+    Returns:
+        (B, C_out, h, w, D), channels-last in memory (the layout of :func:`concat_volume`).
+    """
+    check_shape(reference, "reference", "B, C, h, w")
+    b, c, h, w = reference.shape
+    e = 0 if extra is None else extra.shape[1]
+    if other.shape != reference.shape:
+        raise ValueError(f"other: expected shape {tuple(reference.shape)} like reference, "
+                         f"got {tuple(other.shape)}")
+    if view not in ("left", "right"):
+        raise ValueError(f"view: expected 'left' or 'right', got {view!r}")
+    if weight.shape[1:] != (2 * c + e, 3, 3, 3):
+        raise ValueError(f"weight: expected shape (C_out, {2 * c + e}, 3, 3, 3), "
+                         f"got {tuple(weight.shape)}")
+    if extra is not None and tuple(extra.shape) != (b, e, h, w, planes):
+        raise ValueError(f"extra: expected shape (B={b}, E, h={h}, w={w}, D={planes}), "
+                         f"got {tuple(extra.shape)}")
+    # kernel taps in the volume's (y, x, d) order: W[o, c, i, j, k]
+    kernel = weight.permute(0, 1, 3, 4, 2)
+    ref, oth, k_feat = reference, other, kernel[:, :2 * c]
+    if view == "right":  # mirrored: x -> w - 1 - x turns the right view into the left one
+        ref, oth, k_feat = ref.flip(-1), oth.flip(-1), k_feat.flip(3)
+    out_c = weight.shape[0]
+    taps = torch.arange(3, device=weight.device)
+    # reference half: tap (j, k) reads F_ref(x + j - 1) where x - d >= k - j; the five maps
+    # t = -2..2 hold the taps with k - j <= t (t >= 2: all of them)
+    cut = (taps[None, None, :] - taps[None, :, None]                      # (t, j, k): k - j
+           <= torch.arange(-2, 3, device=weight.device)[:, None, None]).to(weight.dtype)
+    k_ref = torch.einsum("ocijk,tjk->tocij", k_feat[:, :c], cut).reshape(5 * out_c, c, 3, 3)
+    maps = F.conv2d(ref, k_ref, padding=1).view(b, 5, out_c, h, w)
+    maps = torch.cat([maps.new_zeros(b, 1, out_c, h, w), maps], 1)      # t <= -3: no tap
+    maps = maps.permute(0, 3, 4, 1, 2).reshape(b, h, w * 6, out_c)
+    # other half: tap (j, k) reads F_oth(x - d + j - k): one 2D kernel over (i, s = j - k)
+    diagonal = (taps[None, :, None] - taps[None, None, :]                 # (s, j, k): j - k
+                == torch.arange(-2, 3, device=weight.device)[:, None, None]).to(weight.dtype)
+    k_oth = torch.einsum("ocijk,sjk->ocis", k_feat[:, c:], diagonal)
+    shifted = F.conv2d(F.pad(oth, (5, 2)), k_oth, padding=(1, 0))        # u = x - d = -3..w-1
+    shifted = shifted.permute(0, 2, 3, 1)                                  # (B, h, w + 3, C_out)
+    # gather both at every (x, d) of the output (x of the mirrored frame for the right view)
+    x = torch.arange(w, device=reference.device)
+    if view == "right":
+        x = x.flip(0)
+    d = torch.arange(planes, device=reference.device)
+    t = (x[:, None] - d[None, :]).clamp(-3, 2)
+    out = maps.index_select(2, (x[:, None] * 6 + t + 3).flatten())
+    u = (x[:, None] - d[None, :]).clamp(min=-3)                            # u < -2: zero
+    out = out.add_(shifted.index_select(2, (u + 3).flatten())).view(b, h, w, planes, out_c)
+    # borders: the first and last planes and the column x = w - 1 (mirrored frame) exactly,
+    # each a 2D convolution of a three-plane (three-column) slab of the volume
+    hwd = kernel[:, :2 * c] if view == "left" else k_feat
+    dev = x.device
+    step = torch.arange(-1, 2, device=dev)
+    for plane in (0, planes - 1):
+        exact = _slab_conv(_slab(ref, oth, torch.arange(w, device=dev), plane + step, planes),
+                           hwd, across="d")
+        out[:, :, :, plane] = _mirrored(exact.permute(0, 2, 3, 1), view)
+    exact = _slab_conv(_slab(ref, oth, w - 1 + step, torch.arange(-1, planes + 1, device=dev),
+                             planes), hwd, across="x")
+    out[:, :, 0 if view == "right" else w - 1] = exact.permute(0, 2, 3, 1)
+    out = out.permute(0, 4, 1, 2, 3)
+    if extra is not None:
+        out = out.add_(F.conv3d(extra, kernel[:, 2 * c:], padding=1))
+    if bias is not None:
+        out = out.add_(bias.view(1, -1, 1, 1, 1))
+    return out
+
+
+def _slab(ref: Tensor, oth: Tensor, xs: Tensor, ds: Tensor, planes: int) -> Tensor:
+    """The left view's volume at columns ``xs`` and planes ``ds`` (zero outside the volume),
+    (B, 2C, h, len(xs), len(ds))."""
+    w = ref.shape[-1]
+    col, plane = xs[:, None], ds[None, :]
+    inside = (col >= 0) & (col < w) & (plane >= 0) & (plane < planes)
+    mask_ref = (inside & (col >= plane)).to(ref.dtype)
+    mask_oth = (inside & (col - plane >= 0)).to(ref.dtype)
+    return torch.cat([ref[..., col.clamp(0, w - 1).expand_as(mask_ref)] * mask_ref,
+                      oth[..., (col - plane).clamp(0, w - 1)] * mask_oth], 1)
+
+
+def _slab_conv(slab: Tensor, kernel: Tensor, across: Literal["x", "d"]) -> Tensor:
+    """The 3x3x3 convolution (kernel (C_out, C, 3, 3, 3) in (y, x, d) tap order) at the
+    middle of a slab three planes (``across="d"``: (B, C, h, w, 3) -> (B, C_out, h, w)) or
+    three columns thick (``"x"``: (B, C, h, 3, D + 2) -> (B, C_out, h, D)), as one 2D
+    convolution with the slab's three layers stacked as channels."""
+    b, c, h = slab.shape[:3]
+    o = kernel.shape[0]
+    if across == "d":
+        planes = slab.permute(0, 1, 4, 2, 3).reshape(b, 3 * c, h, slab.shape[3])
+        return F.conv2d(planes, kernel.permute(0, 1, 4, 2, 3).reshape(o, 3 * c, 3, 3),
+                        padding=(1, 1))
+    columns = slab.permute(0, 1, 3, 2, 4).reshape(b, 3 * c, h, slab.shape[4])
+    return F.conv2d(columns, kernel.permute(0, 1, 3, 2, 4).reshape(o, 3 * c, 3, 3),
+                    padding=(1, 0))
+
+
+def _mirrored(plane: Tensor, view: View) -> Tensor:
+    """A (B, h, w, C) map of the mirrored frame back in the view's own x order."""
+    return plane.flip(2) if view == "right" else plane

@@ -24,7 +24,7 @@ from torch import Tensor, nn
 
 from lsn.checks import check_shape
 from lsn.encoders.psm import init_psmnet_
-from lsn.matching.cost_volume import View, concat_volume
+from lsn.matching.cost_volume import View, concat_volume, concat_volume_conv
 from lsn.matching.guidance import (GUIDANCE_MODES, Guidance, gaussian_modulation, hint_plane,
                                    pool_hints)
 from lsn.matching.layers import Conv3d, conv_bn_3d, deconv_bn_3d
@@ -181,9 +181,15 @@ class HourglassHead(nn.Module):
         x, pre1, post, cost = cost0, None, None, None
         outputs = []
         for i in range(self.stages):
-            x, pre, post, cost = recompute(self, self._stage, i, x, pre1, post, cost0, cost)
+            final = i == self.stages - 1
+            x, pre, post = recompute(self, self._hourglass, i, x, pre1, post, cost0)
             pre1 = pre if pre1 is None else pre1
-            if self.training or i == self.stages - 1:
+            if final and not self.training:  # inference: only the last classifier's input
+                del pre1, pre, post, cost0   # is still needed, then only its scores
+            cost = recompute(self, self._classify, i, x, cost)
+            if final and not self.training:
+                del x
+            if self.training or final:
                 outputs.append(self.regression(cost, size))
         return tuple(outputs)
 
@@ -195,18 +201,25 @@ class HourglassHead(nn.Module):
             b, _, h, w = reference.shape
             extra = (reference.new_zeros(b, 1, h, w, self.planes) if hints is None
                      else hint_plane(hints, valid, self.planes, self.guidance_c))
-        volume = concat_volume(reference, other, self.planes, view, extra)
         if self._guidance == "gaussian" and hints is not None:
-            volume = gaussian_modulation(volume, hints, valid, self.guidance_k, self.guidance_c)
-        cost0 = self.dres0[0](volume)
-        del volume  # the largest tensor of the head: free it as soon as it is consumed
+            # the modulation multiplies every cell: the volume has to be built
+            volume = gaussian_modulation(concat_volume(reference, other, self.planes, view),
+                                         hints, valid, self.guidance_k, self.guidance_c)
+            cost0 = self.dres0[0](volume)
+            del volume  # the largest tensor of the head: free it as soon as it is consumed
+        else:
+            cost0 = self.dres0[0].apply_to(lambda weight, bias: concat_volume_conv(
+                reference, other, weight, self.planes, view, extra, bias))
         cost0 = self.dres0[1:](cost0)
         return self.dres1(cost0).add_(cost0)
 
-    def _stage(self, i: int, x: Tensor, pre1: Tensor | None, post: Tensor | None,
-               cost0: Tensor, cost: Tensor | None) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """Hourglass ``i`` and its classifier; the scores accumulate over the stages."""
+    def _hourglass(self, i: int, x: Tensor, pre1: Tensor | None, post: Tensor | None,
+                   cost0: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Hourglass ``i`` with the residual from the matching volume."""
         x, pre, post = getattr(self, f"dres{i + 2}")(x, pre1, post)
-        x = x.add_(cost0)
+        return x.add_(cost0), pre, post
+
+    def _classify(self, i: int, x: Tensor, cost: Tensor | None) -> Tensor:
+        """Classifier ``i``: the scores of this stage, accumulated over the stages."""
         score = getattr(self, f"classif{i + 1}")(x)
-        return x, pre, post, score if cost is None else score.add_(cost)
+        return score if cost is None else score.add_(cost)

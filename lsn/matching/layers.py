@@ -11,6 +11,8 @@ volume instead of three (convolution, normalisation, and the copy between them).
 
 from __future__ import annotations
 
+from typing import Callable
+
 import torch.nn.functional as F
 from torch import Tensor, nn
 
@@ -54,17 +56,25 @@ class ConvBN3d(nn.Sequential):
         super().__init__(conv, nn.BatchNorm3d(conv.out_channels))
 
     def forward(self, x: Tensor) -> Tensor:
-        conv, bn = self[0], self[1]
+        return self.apply_to(lambda weight, bias: self[0].conv(x, weight, bias))
+
+    def apply_to(self, conv: Callable[[Tensor, Tensor | None], Tensor]) -> Tensor:
+        """The layer with its convolution computed by ``conv(weight, bias)``.
+
+        ``conv`` receives the parameters in PyTorch's layout (for the layer's own input,
+        ``self[0].conv(x, weight, bias)``); it lets a caller compute the same convolution
+        another way (:func:`lsn.matching.cost_volume.concat_volume_conv`)."""
+        module, bn = self[0], self[1]
         if bn.training or bn.running_mean is None:
-            return bn(conv(x))
+            return bn(conv(module.weight, module.bias))
         scale = bn.weight * (bn.running_var + bn.eps).rsqrt()
         shift = bn.bias - bn.running_mean * scale
-        if conv.bias is not None:
-            shift = shift + conv.bias * scale
-        axis = 1 if isinstance(conv, nn.ConvTranspose3d) else 0  # the output-channel axis
+        if module.bias is not None:
+            shift = shift + module.bias * scale
+        axis = 1 if isinstance(module, nn.ConvTranspose3d) else 0  # the output-channel axis
         shape = [1] * 5
         shape[axis] = -1
-        return conv.conv(x, conv.weight * scale.view(shape), shift)
+        return conv(module.weight * scale.view(shape), shift)
 
 
 def conv_bn_3d(in_channels: int, out_channels: int, stride: int = 1) -> ConvBN3d:

@@ -5,7 +5,8 @@ import math
 import pytest
 import torch
 
-from lsn.matching import HourglassHead, gaussian_modulation, hint_plane, pool_hints
+from lsn.matching import HourglassHead, gaussian_modulation, hint_plane, hourglass, pool_hints
+from lsn.matching.cost_volume import concat_volume, concat_volume_conv
 from model_tiny import pair, tiny_model
 
 
@@ -63,23 +64,28 @@ def test_hint_plane_formula_and_zero_without_lidar():
     assert plane[0, 0, 0, 1].abs().max() == 0
 
 
-def _first_conv_inputs(model, *args):
-    """What the first 3D convolution of the head receives (the guided volume)."""
+def _first_conv_inputs(model, monkeypatch, *args):
+    """The guided volume the head's first 3D convolution sees (it is convolved without being
+    built: rebuilt here from what the convolution receives)."""
     seen = []
-    hook = model.matching.dres0[0].register_forward_pre_hook(lambda m, a: seen.append(a[0]))
+
+    def spy(reference, other, weight, planes, view, extra, bias):
+        seen.append(concat_volume(reference, other, planes, view, extra))
+        return concat_volume_conv(reference, other, weight, planes, view, extra, bias)
+
+    monkeypatch.setattr(hourglass, "concat_volume_conv", spy)
     with torch.no_grad():
         out = model(*args)
-    hook.remove()
     return seen[0], out
 
 
-def test_hint_plane_channel_is_zero_without_lidar_and_set_with_it():
+def test_hint_plane_channel_is_zero_without_lidar_and_set_with_it(monkeypatch):
     model = tiny_model(matching={"type": "hourglass", "max_disparity": 16, "channels": 4,
                                  "hourglasses": 1, "guidance": "hint_plane"}).eval()
     left, right, lidar_l, lidar_r = pair()
-    vol_none, out_none = _first_conv_inputs(model, left, right)
-    vol_zero, out_zero = _first_conv_inputs(model, left, right, torch.zeros_like(lidar_l))
-    vol_lidar, out_lidar = _first_conv_inputs(model, left, right, lidar_l, lidar_r)
+    vol_none, out_none = _first_conv_inputs(model, monkeypatch, left, right)
+    vol_zero, out_zero = _first_conv_inputs(model, monkeypatch, left, right, torch.zeros_like(lidar_l))
+    vol_lidar, out_lidar = _first_conv_inputs(model, monkeypatch, left, right, lidar_l, lidar_r)
     assert vol_none.shape[1] == 2 * 12 + 1
     assert vol_none[:, -1].abs().max() == 0 and vol_zero[:, -1].abs().max() == 0
     assert vol_lidar[:, -1].max() > 0.5

@@ -6,6 +6,7 @@ import torch.nn.functional as F
 
 import lsn.matching.regression as regression
 from lsn.matching import HourglassHead, concat_volume, disparity_regression
+from lsn.matching.cost_volume import concat_volume_conv
 from lsn.matching.hourglass import HourglassSpec
 from lsn.matching.layers import Conv3d, ConvBN3d, ConvTranspose3d
 
@@ -60,6 +61,46 @@ def test_concat_volume_gradients_equal_loop():
         grads.append((ref.grad.clone(), other.grad.clone()))
         ref.grad = other.grad = None
     torch.testing.assert_close(grads[0], grads[1])
+
+
+@pytest.mark.parametrize("view", ["left", "right"])
+@pytest.mark.parametrize("h, w, planes, extra", [(3, 7, 4, 0), (2, 5, 9, 1), (4, 12, 6, 2),
+                                                 (1, 3, 1, 0), (3, 1, 3, 1), (2, 2, 2, 0)])
+def test_volume_free_first_convolution_equals_convolving_the_volume(view, h, w, planes, extra):
+    g = torch.Generator().manual_seed(h * 100 + w * 10 + planes)
+    ref, other = (torch.randn(2, 3, h, w, generator=g, dtype=torch.float64) for _ in range(2))
+    e = torch.randn(2, extra, h, w, planes, generator=g, dtype=torch.float64) if extra else None
+    weight = torch.randn(5, 6 + extra, 3, 3, 3, generator=g, dtype=torch.float64)
+    bias = torch.randn(5, generator=g, dtype=torch.float64)
+    conv = Conv3d(6 + extra, 5, 3, 1, 1).double()
+    want = conv.conv(volume_loop(ref, other, planes, view, e), weight, bias)
+    got = concat_volume_conv(ref, other, weight, planes, view, e, bias)
+    assert got.shape == want.shape == (2, 5, h, w, planes)
+    torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
+    assert got.permute(0, 2, 3, 4, 1).is_contiguous()  # the volume's channels-last layout
+
+
+@pytest.mark.parametrize("view", ["left", "right"])
+def test_volume_free_first_convolution_gradcheck(view):
+    g = torch.Generator().manual_seed(3)
+    args = [torch.randn(1, 2, 2, 5, generator=g, dtype=torch.float64, requires_grad=True),
+            torch.randn(1, 2, 2, 5, generator=g, dtype=torch.float64, requires_grad=True),
+            torch.randn(3, 5, 3, 3, 3, generator=g, dtype=torch.float64, requires_grad=True)]
+    extra = torch.randn(1, 1, 2, 5, 3, generator=g, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(
+        lambda r, o, w, e: concat_volume_conv(r, o, w, 3, view, e), (*args, extra))
+
+
+def test_volume_free_first_convolution_errors_name_the_argument():
+    f = torch.zeros(1, 2, 3, 4)
+    with pytest.raises(ValueError, match=r"weight: expected shape \(C_out, 4, 3, 3, 3\)"):
+        concat_volume_conv(f, f, torch.zeros(2, 5, 3, 3, 3), 2)
+    with pytest.raises(ValueError, match="other: expected shape"):
+        concat_volume_conv(f, torch.zeros(1, 2, 3, 5), torch.zeros(2, 4, 3, 3, 3), 2)
+    with pytest.raises(ValueError, match="view: expected 'left' or 'right'"):
+        concat_volume_conv(f, f, torch.zeros(2, 4, 3, 3, 3), 2, "up")
+    with pytest.raises(ValueError, match="extra: expected shape"):
+        concat_volume_conv(f, f, torch.zeros(2, 5, 3, 3, 3), 2, "left", torch.zeros(1, 1, 3, 4, 3))
 
 
 def test_concat_volume_errors_name_the_argument():
