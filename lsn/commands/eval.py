@@ -15,7 +15,8 @@ HELP = "evaluate a model on a dataset with ground truth: the paper's metric tabl
 EXAMPLE = """lsn eval kitti2015 data/kitti2015 --checkpoint runs/a/last.pt --json k15.json
 lsn eval kitti141 data/kitti_raw --arg stereo_root=data/kitti2015 --arg pairs=kitti141.txt
 lsn eval middlebury data/middlebury2014 --arg split=trainingQ --max-frames 5 --scale 0.5
-lsn eval folder my_rig/ --arg focal=721.5 --arg baseline=0.54   # needs gt_left/*.png"""
+lsn eval folder my_rig/ --arg focal=721.5 --arg baseline=0.54   # needs gt_left/*.png
+lsn eval synthetic --arg length=50 --arg seed=1000 --arg 'size=[192,384]'  # generated: no folder"""
 
 
 def _dataset_names() -> list[str]:
@@ -26,8 +27,10 @@ def _dataset_names() -> list[str]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", help="dataset name: " + ", ".join(_dataset_names()))
-    parser.add_argument("root", help="the dataset's folder (its first argument: root, or "
-                        "raw_root for kitti141 and depth_root for kitti_depth_completion)")
+    parser.add_argument("root", nargs="?", default=None,
+                        help="the dataset's folder (its first argument: root, or raw_root for "
+                        "kitti141 and depth_root for kitti_depth_completion); none for the "
+                        "generated synthetic scenes")
     parser.add_argument("--arg", action="append", default=[], metavar="KEY=VALUE",
                         help="another keyword argument of the dataset, VALUE as JSON or a "
                         "plain string (e.g. --arg split=training --arg 'ids=[46]'); repeatable")
@@ -41,19 +44,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_runtime_options(parser)
 
 
-def parse_dataset_args(name: str, root: str, pairs: list[str]) -> dict:
-    """``{first parameter: root, key: value...}`` for ``DATASETS[name]``."""
+def parse_dataset_args(name: str, root: str | None, pairs: list[str]) -> dict:
+    """``{first parameter: root, key: value...}`` for ``DATASETS[name]`` (no root for a
+    generated dataset, whose first parameter is not a folder)."""
     from lsn.run_spec import DATASETS
 
     if name not in DATASETS:
         raise UsageError(f"DATASET: unknown dataset {name!r}; expected one of "
                          + ", ".join(sorted(DATASETS)))
     params = [p for p in inspect.signature(DATASETS[name]).parameters if p != "transform"]
-    if not params:
-        raise UsageError(f"DATASET: {name!r} takes no folder")
-    if not Path(root).exists():
-        raise UsageError(f"ROOT: folder {root!r} does not exist")
-    args: dict = {params[0]: root}
+    folder = bool(params) and params[0].endswith("root")
+    if not folder and root is not None:
+        raise UsageError(f"ROOT: dataset {name!r} is generated and takes no folder, got "
+                         f"{root!r}; give its options with --arg KEY=VALUE")
+    args: dict = {}
+    if folder:
+        if root is None:
+            raise UsageError(f"ROOT: dataset {name!r} needs its folder ({params[0]})")
+        if not Path(root).exists():
+            raise UsageError(f"ROOT: folder {root!r} does not exist")
+        args[params[0]] = root
     for pair in pairs:
         key, sep, value = pair.partition("=")
         key = key.strip().replace("-", "_")

@@ -111,6 +111,21 @@ def test_eval_errors(run_lsn, model_args, tiny, tmp_path):
                                   *model_args), "--arg", "'colour'")
     assert_one_line_error(run_lsn("eval", "kitti2015", tmp_path, "--max-frames", "0",
                                   *model_args), "--max-frames")
+    assert_one_line_error(run_lsn("eval", "kitti2015", *model_args), "ROOT", "needs its folder")
+    assert_one_line_error(run_lsn("eval", "synthetic", tmp_path, *model_args), "ROOT",
+                          "takes no folder")
+
+
+def test_eval_generated_synthetic_scenes_needs_no_folder(run_lsn, model_args, tmp_path):
+    out = tmp_path / "synthetic.json"
+    code, printed, err = run_lsn("eval", "synthetic", "--arg", "length=2", "--arg", "seed=5",
+                                 "--arg", "size=[64, 128]", "--json", out, "--no-progress",
+                                 *model_args)
+    assert code == 0, err
+    results = json.loads(out.read_text())
+    assert results["frames"] == 2
+    assert results["dataset"]["args"] == {"length": 2, "seed": 5, "size": [64, 128]}
+    assert 0.0 <= results["model"]["all"]["pooled"]["bad3"] <= 1.0
 
 
 def test_eval_checkpoint_errors(shared, run_lsn, tiny, tmp_path):
