@@ -15,7 +15,7 @@ input's size, in the input's pixels.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -24,9 +24,12 @@ from torch.utils.data import Dataset
 
 from lsn.build import build_filter
 from lsn.feedback import clean_lidar
-from lsn.inference import (DEFAULT_CHECKPOINT, LITE_PRESET, load_model, predict, prepare_pair,
-                           right_lidar_from_left, upsample_disparity)
+from lsn.inference import (DEFAULT_CHECKPOINT, LITE_PRESET, as_disparity, load_model, predict,
+                           prepare_pair, right_lidar_from_left, upsample_disparity)
 from lsn.losses.plane import superpixels
+
+if TYPE_CHECKING:
+    from lsn.train import Trainer
 
 ADAPT_STEPS = 8
 """Default adaptation steps of :func:`fuse` (see ``docs/performance.md`` for the timing)."""
@@ -145,28 +148,18 @@ def _fuse_pair(left: Any, right: Any, lidar_left: Any, lidar_right: Any, *, mode
                checkpoint: Any, adapt_steps: int, scale: float, predict_scale: float,
                lr: float,
                device: str | torch.device | None, progress: bool, seed: int) -> Fusion:
-    from lsn.train import Trainer, TrainOptions
-
     if int(adapt_steps) != adapt_steps or adapt_steps < 0:
         raise ValueError(f"adapt_steps: expected a whole number >= 0, got {adapt_steps!r}")
     for name, value in (("scale", scale), ("predict_scale", predict_scale)):
         if not 0 < value <= 1:
             raise ValueError(f"{name}: expected 0 < {name} <= 1, got {value!r}")
-    images, lidars, size = _inputs(left, right, lidar_left, lidar_right, scale)
-    if lidars[0] is not None and not bool((lidars[0] > 0).any()):
+    if lidar_left is not None and not bool((as_disparity(lidar_left, "lidar_left") > 0).any()):
         lidar_left = lidar_right = None  # an empty scan: pure stereo, with a real empty mask
-        lidars = [None, None]
     net = load_model(model, _checkpoint(model, checkpoint), device)
     records: list[dict[str, Any]] = []
     if adapt_steps > 0:
-        sample = {"left": images[0][0], "right": images[1][0]}
-        for side, image, lidar in (("left", images[0], lidars[0]), ("right", images[1], lidars[1])):
-            if lidar is not None:
-                sample[f"lidar_{side}"] = lidar[0]
-            sample[f"segments_{side}"] = superpixels(image)[0]
-        trainer = Trainer(net.spec, _Pair(sample), options=TrainOptions(
-            steps=int(adapt_steps), lr=lr, seed=seed, checkpoint_every=int(adapt_steps)),
-            device=next(net.parameters()).device, init=net.state_dict(), progress=progress)
+        trainer = adaptation(net, left, right, lidar_left, lidar_right, steps=adapt_steps,
+                             scale=scale, lr=lr, progress=progress, seed=seed)
         records = trainer.fit()
         net = trainer.net.eval()
     dev = next(net.parameters()).device
@@ -181,6 +174,30 @@ def _fuse_pair(left: Any, right: Any, lidar_left: Any, lidar_right: Any, *, mode
     return Fusion(disparity=disparity[0, 0].cpu().numpy().astype(np.float32),
                   lidar_left=None if lidars[0] is None else lidars[0][0, 0].cpu().numpy(),
                   kept_left=kept, records=records)
+
+
+def adaptation(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
+               lidar_right: Any = None, *, steps: int, scale: float = SCALE, lr: float = LR,
+               progress: bool = True, seed: int = 0) -> Trainer:
+    """The :class:`~lsn.train.Trainer` that adapts ``net`` to one pair (what :func:`fuse`
+    runs for ``adapt_steps`` steps): the pair at ``scale`` with its SLIC superpixels as a
+    one-item dataset, the feedback loop and the model's loss, Adam at ``lr``, no ground
+    truth, no checkpoint files. ``trainer.fit(n)`` trains up to step ``n``; ``trainer.net``
+    is the adapted network (a copy: ``net`` itself is left as it was).
+
+    Args: as :func:`fuse`; ``net`` a loaded model (:func:`lsn.inference.load_model`).
+    """
+    from lsn.train import Trainer, TrainOptions
+
+    images, lidars, _ = _inputs(left, right, lidar_left, lidar_right, scale)
+    sample = {"left": images[0][0], "right": images[1][0]}
+    for side, image, lidar in (("left", images[0], lidars[0]), ("right", images[1], lidars[1])):
+        if lidar is not None:
+            sample[f"lidar_{side}"] = lidar[0]
+        sample[f"segments_{side}"] = superpixels(image)[0]
+    return Trainer(net.spec, _Pair(sample), options=TrainOptions(
+        steps=int(steps), lr=lr, seed=seed, checkpoint_every=int(steps)),
+        device=next(net.parameters()).device, init=net.state_dict(), progress=progress)
 
 
 def _inputs(left: Any, right: Any, lidar_left: Any, lidar_right: Any,
