@@ -173,15 +173,14 @@ def concat_volume_conv(reference: Tensor, other: Tensor, weight: Tensor, planes:
     out = out.add_(shifted.index_select(2, (u + 3).flatten())).view(b, h, w, planes, out_c)
     # borders: the first and last planes and the column x = w - 1 (mirrored frame) exactly,
     # each a 2D convolution of a three-plane (three-column) slab of the volume
-    hwd = kernel[:, :2 * c] if view == "left" else k_feat
     dev = x.device
     step = torch.arange(-1, 2, device=dev)
     for plane in (0, planes - 1):
         exact = _slab_conv(_slab(ref, oth, torch.arange(w, device=dev), plane + step, planes),
-                           hwd, across="d")
+                           k_feat, across="d")
         out[:, :, :, plane] = _mirrored(exact.permute(0, 2, 3, 1), view)
     exact = _slab_conv(_slab(ref, oth, w - 1 + step, torch.arange(-1, planes + 1, device=dev),
-                             planes), hwd, across="x")
+                             planes), k_feat, across="x")
     out[:, :, 0 if view == "right" else w - 1] = exact.permute(0, 2, 3, 1)
     out = out.permute(0, 4, 1, 2, 3)
     if extra is not None:
