@@ -14,5 +14,5 @@ from lsn.matching.hourglass import Hourglass, HourglassHead
 from lsn.matching.regression import DisparityRegression, disparity_regression
 
 __all__ = ["ConcatVolume", "DisparityRegression", "Hourglass", "HourglassHead",
-           "concat_volume", "concat_volume_conv", "disparity_regression", "gaussian_modulation", "hint_plane",
-           "pool_hints"]
+           "concat_volume", "concat_volume_conv", "disparity_regression", "gaussian_modulation",
+           "hint_plane", "pool_hints"]

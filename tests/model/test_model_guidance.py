@@ -84,7 +84,8 @@ def test_hint_plane_channel_is_zero_without_lidar_and_set_with_it(monkeypatch):
                                  "hourglasses": 1, "guidance": "hint_plane"}).eval()
     left, right, lidar_l, lidar_r = pair()
     vol_none, out_none = _first_conv_inputs(model, monkeypatch, left, right)
-    vol_zero, out_zero = _first_conv_inputs(model, monkeypatch, left, right, torch.zeros_like(lidar_l))
+    vol_zero, out_zero = _first_conv_inputs(model, monkeypatch, left, right,
+                                            torch.zeros_like(lidar_l))
     vol_lidar, out_lidar = _first_conv_inputs(model, monkeypatch, left, right, lidar_l, lidar_r)
     assert vol_none.shape[1] == 2 * 12 + 1
     assert vol_none[:, -1].abs().max() == 0 and vol_zero[:, -1].abs().max() == 0
