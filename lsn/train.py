@@ -9,7 +9,10 @@ The paper's settings are the defaults (Section 5): Adam, a constant learning rat
 
 Every ``checkpoint_every`` steps the trainer writes ``out_dir/last.pt`` atomically (the
 model spec, weights, optimiser, step, random states); a new Trainer on the same
-``out_dir`` resumes from it exactly, data order included. Each step appends one JSON
+``out_dir`` resumes from it exactly, data order included: each item's crops and
+augmentation are drawn from a seed of (seed, rank, step), so they are the same whether the
+batches are prepared in the training process or by ``workers`` DataLoader processes, and
+differ between the ranks of a distributed run. Each step appends one JSON
 line to ``out_dir/log.jsonl``: the loss terms, the Lidar points kept and removed per view,
 and the throughput. A non-finite loss skips the step with a warning; ``max_bad_steps`` in a
 row stop the run.
@@ -34,7 +37,7 @@ import numpy as np
 import torch
 from pydantic import Field
 from torch import Tensor, nn
-from torch.utils.data import Dataset, DistributedSampler, default_collate
+from torch.utils.data import DataLoader, Dataset, DistributedSampler, default_collate
 
 from lsn.build import build_filter, build_loss, build_model, model_spec
 from lsn.checkpoint import (
@@ -58,6 +61,9 @@ class TrainOptions(Options):
     batch_size: int = Field(1, ge=1)
     seed: int = 0
     checkpoint_every: int = Field(100, ge=1, description="steps between checkpoints")
+    workers: int = Field(0, ge=0, description="DataLoader worker processes preparing the next "
+                         "batches (rendering, Lidar simulation, superpixels, crops) while the "
+                         "network trains; 0: in the training process")
     max_bad_steps: int = Field(5, ge=1, description="non-finite losses in a row that stop a run")
     grad_clip: float | None = Field(None, gt=0, description="clip the gradient norm (None: off)")
 
@@ -204,15 +210,24 @@ class Trainer:
         return max(1, math.ceil(len(self.sampler) / self.options.batch_size))
 
     def batches(self) -> Iterator[dict[str, Any]]:
-        """Batches from the current step on: the order depends only on (seed, step)."""
+        """Batches from the current step on: the order and every item's random draws
+        (crops, augmentation) depend only on (seed, rank, step), whatever ``workers``."""
         bs = self.options.batch_size
         epoch, offset = divmod(self.step, self.steps_per_epoch)
         while True:
             self.sampler.set_epoch(epoch)
             indices = list(self.sampler)
-            for i in range(offset, self.steps_per_epoch):
-                chunk = indices[i * bs:(i + 1) * bs]
-                yield _to(default_collate([self.dataset[j] for j in chunk]), self.device)
+            seeds = np.random.SeedSequence([self.options.seed, self.rank, epoch]).generate_state(
+                len(indices)).tolist()
+            start = offset * bs
+            # the loader draws its workers' base seed from a generator of its own, so the
+            # caller's random state is left alone
+            loader = DataLoader(_Seeded(self.dataset, indices[start:], seeds[start:]),
+                                batch_size=bs, shuffle=False, num_workers=self.options.workers,
+                                collate_fn=default_collate,
+                                generator=torch.Generator().manual_seed(epoch))
+            for batch in loader:
+                yield _to(batch, self.device)
             epoch, offset = epoch + 1, 0
 
     # -- optimisation -------------------------------------------------------------
@@ -291,6 +306,22 @@ class Trainer:
             if self.step % self.options.checkpoint_every == 0 or self.step == total:
                 self.save()
         return records
+
+
+class _Seeded(Dataset):
+    """``dataset[indices[k]]`` drawn under torch seed ``seeds[k]``, in a forked random state
+    (the caller's, or a worker's, is left as it was)."""
+
+    def __init__(self, dataset: Dataset, indices: list[int], seeds: list[int]):
+        self.dataset, self.indices, self.seeds = dataset, indices, seeds
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, k: int) -> Any:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.seeds[k])
+            return self.dataset[self.indices[k]]
 
 
 def _json_float(value: Any) -> float | None:

@@ -80,6 +80,30 @@ def test_a_few_steps_on_one_frame_lower_the_loss_and_log_every_step(frame, tmp_p
 
 # -- 2. SIGKILL and resume ---------------------------------------------------------------------
 @pytest.mark.slow
+def test_batches_are_the_same_with_worker_processes_and_leave_the_random_state_alone():
+    """Crops and augmentation are drawn per item from (seed, rank, step): worker processes
+    give the same batches as loading in the training process, every step differs, and the
+    caller's torch random state is not consumed by data loading."""
+    from lsn.data.transforms import Compose, PhotometricAugment, RandomCrop
+
+    scenes = SyntheticScenes(length=3, size=(SIZE[0] + 8, SIZE[1] + 16), max_disparity=12,
+                             seed=3, transform=Compose([RandomCrop(SIZE), PhotometricAugment()]))
+    batches = {}
+    for workers in (0, 1):
+        t = Trainer(tiny_model(), scenes, device="cpu", progress=False,
+                    options=TrainOptions(workers=workers, seed=5))
+        t.step = 1  # from step 1: the item order and seeds of a resumed run
+        stream = t.batches()
+        torch.manual_seed(0)
+        before = torch.get_rng_state()
+        batches[workers] = [next(stream)["left"] for _ in range(4)]  # past an epoch's end
+        assert torch.equal(torch.get_rng_state(), before)
+        stream.close()
+    for a, b in zip(batches[0], batches[1]):
+        assert torch.equal(a, b)
+    assert not torch.equal(batches[0][0], batches[0][3])  # the same frame, another crop
+
+
 def test_a_killed_run_resumes_exactly_from_its_last_checkpoint(tmp_path, capsys, monkeypatch):
     steps, every = 8, 3  # 2 frames: the checkpoint falls in the middle of the second epoch
     spec = write_json(tmp_path / "run.json", tiny_run(steps=steps, checkpoint_every=every))
