@@ -173,6 +173,8 @@ class Trainer:
             except (ValueError, KeyError, RuntimeError) as error:
                 raise CheckpointError(f"checkpoint {str(self.checkpoint_path)!r}: its optimiser "
                                       f"state does not fit the model ({error})") from None
+            for group in self.optimizer.param_groups:  # the options' rate, not the saved one
+                group["lr"] = self.options.lr
         self.step = ckpt.step
         if ckpt.rng is not None:
             set_rng_state(ckpt.rng)

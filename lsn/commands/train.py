@@ -26,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "existing last.pt is resumed")
     parser.add_argument("--steps", type=int, default=None,
                         help="total steps, overriding the spec's train.steps")
+    parser.add_argument("--lr", type=float, default=None,
+                        help="Adam learning rate, overriding the spec's train.lr (also on a "
+                        "resumed run), e.g. a low-rate last phase: --init runs/a/last.pt --lr 1e-4")
     parser.add_argument("--init", default=None,
                         help="checkpoint to start the weights from (the optimiser starts afresh)")
     parser.add_argument("--export", default=None,
@@ -62,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps is not None and args.steps < 0:
         raise UsageError(f"--steps: expected a number of steps >= 0, got {args.steps}")
+    if args.lr is not None and not args.lr > 0:
+        raise UsageError(f"--lr: expected a learning rate > 0, got {args.lr}")
     device = apply_runtime_options(args)
     if args.device is None:
         device = None  # the Trainer's choice: under torchrun, the local rank's GPU
@@ -80,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
         spec.train.steps = args.steps
     if args.seed is not None:
         spec.train.seed = args.seed
+    if args.lr is not None:
+        spec.train.lr = args.lr
     if args.init is not None and not Path(args.init).is_file():
         raise UsageError(f"--init: no checkpoint at {args.init!r}")
     out = Path(args.out)

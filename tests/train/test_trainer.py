@@ -378,6 +378,18 @@ def test_a_misspelt_run_spec_names_the_field(edit, needles, tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+def test_lr_option_overrides_the_spec_also_on_resume(tmp_path, capsys):
+    path = write_json(tmp_path / "run.json", tiny_run(steps=1))
+    run = tmp_path / "run"
+    assert cli(capsys, str(path), "--out", str(run), "--lr", "0.25")[0] == 0
+    assert load_checkpoint(run / "last.pt").optimizer["param_groups"][0]["lr"] == 0.25
+    assert cli(capsys, str(path), "--out", str(run), "--steps", "2", "--lr", "0.125")[0] == 0
+    ckpt = load_checkpoint(run / "last.pt")
+    assert ckpt.step == 2 and ckpt.optimizer["param_groups"][0]["lr"] == 0.125
+    code, _, err = cli(capsys, str(path), "--out", str(run), "--lr", "0")
+    assert_one_line_error(code, err, "--lr", "> 0", "0")
+
+
 def test_negative_steps(tmp_path, capsys):
     path = write_json(tmp_path / "run.json", tiny_run(steps=1))
     code, _, err = cli(capsys, str(path), "--out", str(tmp_path / "run"), "--steps", "-3")
