@@ -311,8 +311,10 @@ class Trainer:
 
 
 class _Seeded(Dataset):
-    """``dataset[indices[k]]`` drawn under torch seed ``seeds[k]``, in a forked random state
-    (the caller's, or a worker's, is left as it was)."""
+    """``dataset[indices[k]]`` drawn with torch's, NumPy's and Python's global generators
+    seeded by ``seeds[k]``; their states are restored afterwards (the caller's, or a
+    worker's, are left as they were). A transform with a generator of its own is not
+    reseeded."""
 
     def __init__(self, dataset: Dataset, indices: list[int], seeds: list[int]):
         self.dataset, self.indices, self.seeds = dataset, indices, seeds
@@ -321,9 +323,16 @@ class _Seeded(Dataset):
         return len(self.indices)
 
     def __getitem__(self, k: int) -> Any:
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(self.seeds[k])
-            return self.dataset[self.indices[k]]
+        saved = random.getstate(), np.random.get_state()
+        try:
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(self.seeds[k])
+                random.seed(self.seeds[k])
+                np.random.seed(self.seeds[k])
+                return self.dataset[self.indices[k]]
+        finally:
+            random.setstate(saved[0])
+            np.random.set_state(saved[1])
 
 
 def _json_float(value: Any) -> float | None:

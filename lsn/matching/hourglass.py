@@ -197,10 +197,10 @@ class HourglassHead(nn.Module):
                          hints: Tensor | None, valid: Tensor | None) -> Tensor:
         """The (guided) concatenation volume through dres0 and dres1: (B, C, h, w, D/4)."""
         extra = None
-        if self._guidance == "hint_plane":
-            b, _, h, w = reference.shape
-            extra = (reference.new_zeros(b, 1, h, w, self.planes) if hints is None
-                     else hint_plane(hints, valid, self.planes, self.guidance_c))
+        if self._guidance == "hint_plane" and hints is not None:
+            extra = hint_plane(hints, valid, self.planes, self.guidance_c)
+        # without hints the hint plane is zero: its input channel is skipped, not convolved
+        features = 2 * reference.shape[1]
         if self._guidance == "gaussian" and hints is not None:
             # the modulation multiplies every cell: the volume has to be built
             volume = gaussian_modulation(concat_volume(reference, other, self.planes, view),
@@ -209,7 +209,8 @@ class HourglassHead(nn.Module):
             del volume  # the largest tensor of the head: free it as soon as it is consumed
         else:
             cost0 = self.dres0[0].apply_to(lambda weight, bias: concat_volume_conv(
-                reference, other, weight, self.planes, view, extra, bias))
+                reference, other, weight if extra is not None else weight[:, :features],
+                self.planes, view, extra, bias))
         cost0 = self.dres0[1:](cost0)
         return self.dres1(cost0).add_(cost0)
 

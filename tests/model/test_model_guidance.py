@@ -87,8 +87,8 @@ def test_hint_plane_channel_is_zero_without_lidar_and_set_with_it(monkeypatch):
     vol_zero, out_zero = _first_conv_inputs(model, monkeypatch, left, right,
                                             torch.zeros_like(lidar_l))
     vol_lidar, out_lidar = _first_conv_inputs(model, monkeypatch, left, right, lidar_l, lidar_r)
-    assert vol_none.shape[1] == 2 * 12 + 1
-    assert vol_none[:, -1].abs().max() == 0 and vol_zero[:, -1].abs().max() == 0
+    assert vol_none.shape[1] == 2 * 12          # no Lidar: the zero channel is skipped
+    assert vol_zero.shape[1] == 2 * 12 + 1 and vol_zero[:, -1].abs().max() == 0
     assert vol_lidar[:, -1].max() > 0.5
     torch.testing.assert_close(out_none.left, out_zero.left, rtol=0, atol=0)
     assert not torch.allclose(out_none.left, out_lidar.left)

@@ -91,6 +91,40 @@ def test_volume_free_first_convolution_gradcheck(view):
         lambda r, o, w, e: concat_volume_conv(r, o, w, 3, view, e), (*args, extra))
 
 
+@pytest.mark.parametrize("guidance", ["none", "hint_plane"])
+@pytest.mark.parametrize("training", [False, True])
+def test_head_equals_the_head_convolving_the_built_volume(monkeypatch, guidance, training):
+    import copy
+
+    import lsn.matching.hourglass as hourglass
+
+    torch.manual_seed(0)
+    head = HourglassHead(max_disparity=16, channels=4, hourglasses=2, guidance=guidance,
+                         in_channels=3).double().train(training)
+    built = copy.deepcopy(head)
+    g = torch.Generator().manual_seed(1)
+    lidar = torch.rand(2, 1, 16, 32, generator=g, dtype=torch.float64) * 12
+    lidar = lidar * (torch.rand(lidar.shape, generator=g) < 0.1)
+    results = []
+    for net, patch in ((head, False), (built, True)):
+        if patch:  # the released code's way: build the volume, then convolve it
+            monkeypatch.setattr(hourglass, "concat_volume_conv", lambda r, o, w, p, v, e, b:
+                                F.conv3d(concat_volume(r, o, p, v, e), w.permute(0, 1, 3, 4, 2),
+                                         b, padding=1))
+        ref = torch.randn(2, 3, 4, 8, generator=torch.Generator().manual_seed(2),
+                          dtype=torch.float64, requires_grad=True)
+        other = torch.randn(2, 3, 4, 8, generator=torch.Generator().manual_seed(3),
+                            dtype=torch.float64)
+        outs = net(ref, other, view="right", lidar=lidar)
+        sum(o.square().sum() for o in outs).backward()
+        results.append((outs, ref.grad, [m.running_mean for m in net.modules()
+                                         if isinstance(m, torch.nn.BatchNorm3d)]))
+    (fast, grad_fast, stats_fast), (slow, grad_slow, stats_slow) = results
+    assert len(fast) == (2 if training else 1)
+    for a, b in zip((*fast, grad_fast, *stats_fast), (*slow, grad_slow, *stats_slow)):
+        torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-9)
+
+
 def test_volume_free_first_convolution_errors_name_the_argument():
     f = torch.zeros(1, 2, 3, 4)
     with pytest.raises(ValueError, match=r"weight: expected shape \(C_out, 4, 3, 3, 3\)"):

@@ -78,8 +78,6 @@ def test_a_few_steps_on_one_frame_lower_the_loss_and_log_every_step(frame, tmp_p
     assert_same_tensors(ckpt.weights, params(t), "checkpoint against the trained model")
 
 
-# -- 2. SIGKILL and resume ---------------------------------------------------------------------
-@pytest.mark.slow
 def test_batches_are_the_same_with_worker_processes_and_leave_the_random_state_alone():
     """Crops and augmentation are drawn per item from (seed, rank, step): worker processes
     give the same batches as loading in the training process, every step differs, and the
@@ -101,9 +99,14 @@ def test_batches_are_the_same_with_worker_processes_and_leave_the_random_state_a
         stream.close()
     for a, b in zip(batches[0], batches[1]):
         assert torch.equal(a, b)
-    assert not torch.equal(batches[0][0], batches[0][3])  # the same frame, another crop
+    # from step 1 with seed 5 the frames are 1, 0 (end of epoch 0), then 2, 0: the same
+    # frame at steps 2 and 4, with another crop and augmentation
+    assert [t.sampler.set_epoch(e) or list(t.sampler) for e in (0, 1)] == [[2, 1, 0], [2, 0, 1]]
+    assert not torch.equal(batches[0][1], batches[0][3])
 
 
+# -- 2. SIGKILL and resume ---------------------------------------------------------------------
+@pytest.mark.slow
 def test_a_killed_run_resumes_exactly_from_its_last_checkpoint(tmp_path, capsys, monkeypatch):
     steps, every = 8, 3  # 2 frames: the checkpoint falls in the middle of the second epoch
     spec = write_json(tmp_path / "run.json", tiny_run(steps=steps, checkpoint_every=every))
