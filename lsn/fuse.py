@@ -24,8 +24,8 @@ from torch.utils.data import Dataset
 
 from lsn.build import build_filter
 from lsn.feedback import clean_lidar
-from lsn.inference import (DEFAULT_CHECKPOINT, LITE_PRESET, as_disparity, load_model, predict,
-                           prepare_pair, right_lidar_from_left, upsample_disparity)
+from lsn.inference import (DEFAULT_CHECKPOINT, LITE_PRESET, load_model, predict, prepare_pair,
+                           right_lidar_from_left, upsample_disparity)
 from lsn.losses.plane import superpixels
 
 if TYPE_CHECKING:
@@ -153,8 +153,6 @@ def _fuse_pair(left: Any, right: Any, lidar_left: Any, lidar_right: Any, *, mode
     for name, value in (("scale", scale), ("predict_scale", predict_scale)):
         if not 0 < value <= 1:
             raise ValueError(f"{name}: expected 0 < {name} <= 1, got {value!r}")
-    if lidar_left is not None and not bool((as_disparity(lidar_left, "lidar_left") > 0).any()):
-        lidar_left = lidar_right = None  # an empty scan: pure stereo, with a real empty mask
     net = load_model(model, _checkpoint(model, checkpoint), device)
     records: list[dict[str, Any]] = []
     if adapt_steps > 0:
@@ -202,8 +200,11 @@ def adaptation(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = No
 
 def _inputs(left: Any, right: Any, lidar_left: Any, lidar_right: Any,
             scale: float) -> tuple[list[Tensor], list[Tensor | None], tuple[int, int]]:
-    """:func:`lsn.inference.prepare_pair` with the right Lidar derived when missing."""
+    """:func:`lsn.inference.prepare_pair` with the right Lidar derived when missing, and no
+    Lidar at all for an empty scan."""
     images, lidars, size = prepare_pair(left, right, lidar_left, lidar_right, scale)
+    if lidars[0] is not None and not bool((lidars[0] > 0).any()):
+        lidars = [None, None]  # an empty scan: pure stereo, with a real empty mask
     if lidars[0] is not None and lidars[1] is None:
         lidars[1] = right_lidar_from_left(lidars[0])
     return images, lidars, size

@@ -199,15 +199,14 @@ class HourglassHead(nn.Module):
         extra = None
         if self._guidance == "hint_plane" and hints is not None:
             extra = hint_plane(hints, valid, self.planes, self.guidance_c)
-        # without hints the hint plane is zero: its input channel is skipped, not convolved
-        features = 2 * reference.shape[1]
         if self._guidance == "gaussian" and hints is not None:
             # the modulation multiplies every cell: the volume has to be built
             volume = gaussian_modulation(concat_volume(reference, other, self.planes, view),
                                          hints, valid, self.guidance_k, self.guidance_c)
             cost0 = self.dres0[0](volume)
             del volume  # the largest tensor of the head: free it as soon as it is consumed
-        else:
+        else:  # without hints the zero hint plane's input channel is skipped, not convolved
+            features = 2 * reference.shape[1]
             cost0 = self.dres0[0].apply_to(lambda weight, bias: concat_volume_conv(
                 reference, other, weight if extra is not None else weight[:, :features],
                 self.planes, view, extra, bias))
