@@ -27,6 +27,8 @@ from torch.utils.data import Dataset
 
 from lsn.build import build_filter
 from lsn.classical.base import ClassicalDisparity
+from lsn.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_scores,
+                            network_confidence)
 from lsn.confidence_merge import confidence_merge
 from lsn.disparity_range import DisparityRange, round_up16, using_range
 from lsn.feedback import clean_lidar
@@ -34,7 +36,7 @@ from lsn.errors import InputError
 from lsn.factory import create_model
 from lsn.inference import default_device, predict, right_lidar_from_left, working_range
 from lsn.inputs import prepare_pair
-from lsn.resize import upsample_disparity
+from lsn.resize import resize_map, upsample_disparity
 from lsn.io import to_uint8
 from lsn.data.segments import superpixels
 from lsn.random_state import seeded
@@ -84,7 +86,12 @@ class FuseResult:
 
     Attributes:
         disparity: (H, W) float32 dense left disparity, input pixels: the merge.
+        confidence: (H, W) float32 in [0, 1], of ``disparity`` (:mod:`lsn.confidence`:
+            the network's spread, blended with the agreement of the kept Lidar points and
+            of the pixels the classical matcher kept).
         network: (H, W) float32, the network's own disparity before the merge.
+        network_confidence: (h, w) float32 in [0, 1], the network's own confidence c_net
+            (the spread of its distribution alone, :mod:`lsn.confidence`).
         lidar_left: (h, w) the Lidar at the prediction's scale (0 = no point); None
             without Lidar.
         kept_left: (h, w) bool, the Lidar points a Verify pass of the network kept; None
@@ -97,7 +104,9 @@ class FuseResult:
     """
 
     disparity: np.ndarray
+    confidence: np.ndarray
     network: np.ndarray
+    network_confidence: np.ndarray
     lidar_left: np.ndarray | None
     kept_left: np.ndarray | None
     classical: ClassicalDisparity | None
@@ -153,9 +162,9 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
         device: torch device for a network built here; None: cuda when available, else cpu.
         progress: show a progress bar while adapting.
         seed: seeds the adaptation (same inputs and seed, same result on one machine).
-        return_details: return a :class:`FuseResult` (the network's own disparity, the
-            classical one, the cleaned Lidar, the range, the adaptation's log) instead of
-            the disparity alone.
+        return_details: return a :class:`FuseResult` (the per-pixel confidence, the
+            network's own disparity, the classical one, the cleaned Lidar, the range, the
+            adaptation's log) instead of the disparity alone.
 
     Returns:
         ``(H, W)`` float32 disparity of the left view, in pixels of the input (or a
@@ -197,7 +206,9 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             records = trainer.fit()
             net = trainer.net.eval()
         with using_range(net, chosen.max_disparity):
-            own = predict(net, images[0], images[1], hints[0], hints[1], max_disparity=None)
+            with capture_scores(net) as scores:
+                own = predict(net, images[0], images[1], hints[0], hints[1], max_disparity=None)
+            own_confidence = network_confidence(scores, *own.shape[-2:])[0, 0].cpu().numpy()
             kept = None
             if lidars[0] is not None:
                 lidar_l, lidar_r = (x.to(dev) for x in lidars)
@@ -211,11 +222,17 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
     disparity = upsample_disparity(out, size)[0, 0].numpy().astype(np.float32)
     if not return_details:
         return disparity
+    lidar_kept = None if lidar_np is None else np.where(kept, lidar_np, 0.0)
+    sure = None if found is None else np.where(found.valid, found.disparity, 0.0)
+    confidence = blend(own_confidence, merged.disparity, (lidar_kept, LIDAR_WEIGHT),
+                       (sure, CLASSICAL_WEIGHT))
     return FuseResult(disparity=disparity,
+                      confidence=resize_map(torch.from_numpy(confidence)[None, None], size)
+                      [0, 0].numpy(),
                       network=upsample_disparity(torch.from_numpy(own)[None, None], size)[0, 0]
                       .numpy().astype(np.float32),
-                      lidar_left=lidar_np, kept_left=kept, classical=found,
-                      source=merged.source, range=chosen, records=records)
+                      network_confidence=own_confidence, lidar_left=lidar_np, kept_left=kept,
+                      classical=found, source=merged.source, range=chosen, records=records)
 
 
 def adaptation(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,

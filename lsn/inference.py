@@ -21,16 +21,18 @@ Example:
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from typing import Any
 
 import torch
 from torch import Tensor
 
+from lsn.confidence import LIDAR_WEIGHT, Scores, blend, capture_scores, network_confidence
 from lsn.disparity_range import DisparityRange, choose_range, using_range
 from lsn.errors import InputError
 from lsn.inputs import as_disparity, prepare_pair
 from lsn.io import to_uint8
-from lsn.resize import upsample_disparity
+from lsn.resize import resize_map, upsample_disparity
 
 __all__ = ["default_device", "predict", "right_lidar_from_left", "working_range"]
 
@@ -85,7 +87,8 @@ def _clean(net: torch.nn.Module, left: Tensor, right: Tensor, lidar_left: Tensor
 
 def predict(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
             lidar_right: Any = None, *, bf16: bool = False, clean_lidar: bool | None = None,
-            scale: float = 1.0, max_disparity: int | str | None = "auto") -> Tensor:
+            scale: float = 1.0, max_disparity: int | str | None = "auto",
+            return_confidence: bool = False) -> Tensor | tuple[Tensor, Tensor]:
     """The left view's dense disparity of one stereo pair, without gradients.
 
     Args:
@@ -108,9 +111,15 @@ def predict(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
             Lidar's range, or SGBM's without a Lidar (:func:`lsn.disparity_range.choose_range`:
             never below the network's own); a number is used as it is (a warning when the
             Lidar needs more); None keeps the network's own range.
+        return_confidence: also return the per-pixel confidence (:mod:`lsn.confidence`:
+            the spread of the network's distribution over disparities, blended with the
+            agreement of the Lidar points it was given, the cleaned ones with
+            ``clean_lidar``).
 
     Returns:
-        ``(1, 1, H, W)`` float32 disparity in pixels, on the model's device.
+        ``(1, 1, H, W)`` float32 disparity in pixels, on the model's device; with
+        ``return_confidence``, ``(disparity, confidence)``, the confidence ``(1, 1, H, W)``
+        float32 in [0, 1] (bilinearly resized from the working scale).
     """
     if clean_lidar is None:
         spec = getattr(net, "spec", None)
@@ -120,8 +129,10 @@ def predict(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
     left_t, right_t = (x.to(device=device, dtype=dtype) for x in images)
     lidar_l, lidar_r = (None if x is None else x.to(device=device, dtype=dtype) for x in lidars)
     chosen = working_range(net, images, lidars, max_disparity, scale).max_disparity
+    catch = capture_scores(net) if return_confidence else nullcontext()
     with torch.no_grad(), torch.autocast(device_type=device.type, dtype=torch.bfloat16,
-                                         enabled=bool(bf16)), using_range(net, chosen):
+                                         enabled=bool(bf16)), using_range(net, chosen), \
+            catch as scores:
         if lidar_l is not None and lidar_r is None:
             lidar_r = right_lidar_from_left(lidar_l)
         if clean_lidar and lidar_l is not None:
@@ -129,7 +140,23 @@ def predict(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
             lidar_l = lidar_l.to(dtype)
             lidar_r = None if lidar_r is None else lidar_r.to(dtype)
         out = net(left_t, right_t, lidar_l, lidar_r, both_views=False)
-    return upsample_disparity(out.left.detach().to(torch.float32), size)
+    disparity = out.left.detach().to(torch.float32)
+    if not return_confidence:
+        return upsample_disparity(disparity, size)
+    return upsample_disparity(disparity, size), _confidence(scores, disparity, lidar_l, size)
+
+
+def _confidence(scores: Scores, disparity: Tensor, lidar: Tensor | None,
+                size: tuple[int, int]) -> Tensor:
+    """:func:`predict`'s confidence (1, 1, H, W) at the input's ``size``, of ``disparity``
+    (1, 1, h, w) at the working scale, whose scores ``scores`` holds; ``lidar`` the
+    network's Lidar input there, or None."""
+    height, width = disparity.shape[-2:]
+    own = network_confidence(scores, height, width)
+    measured = None if lidar is None else lidar[0, 0].float().cpu().numpy()
+    confidence = blend(own[0, 0].cpu().numpy(), disparity[0, 0].cpu().numpy(),
+                       (measured, LIDAR_WEIGHT))
+    return resize_map(torch.from_numpy(confidence)[None, None], size).to(disparity.device)
 
 
 def working_range(net: torch.nn.Module, images: list[Tensor], lidars: list[Tensor | None],

@@ -267,3 +267,48 @@ class MetricAccumulator:
         """``{region: {"mean": metrics, "pooled": metrics}}`` for each accumulated region."""
         return {region: {"mean": self.mean(region), "pooled": self.pooled(region)}
                 for region in REGIONS if self._stats[region]}
+
+
+SPARSIFICATION_STEPS = 20
+"""Points of a sparsification curve: 0, 5, ..., 95 % of the pixels removed."""
+
+
+def sparsification(error: object, confidence: object, *, threshold: float = 3.0,
+                   steps: int = SPARSIFICATION_STEPS) -> tuple[np.ndarray, float]:
+    """The sparsification curve of a confidence: the least confident pixels removed first,
+    the share of the rest off by more than ``threshold`` px, and its area.
+
+    Args:
+        error: ``|pred - gt|`` (N,) or any shape, px, of the judged pixels (finite).
+        confidence: the same shape; higher is surer. Ties keep the input's order.
+        threshold: bad-``threshold`` is followed (3: bad-3).
+        steps: the curve's points: fractions ``0, 1/steps, ..., (steps - 1)/steps`` removed.
+
+    Returns:
+        ``(curve, auc)``: (steps,) float64 bad-threshold of the kept pixels at each
+        fraction removed, and its mean (the area under the curve over [0, 1), by the
+        rectangle rule). The oracle curve is ``sparsification(error, -error)``; a random
+        confidence's is flat at bad-threshold of all pixels.
+
+    Example:
+        >>> error = np.array([5.0, 0.0, 4.0, 1.0])
+        >>> sparsification(error, -error, steps=4)[0].tolist()   # the oracle
+        [0.5, 0.3333333333333333, 0.0, 0.0]
+    """
+    error = np.asarray(error, np.float64).ravel()
+    confidence = np.asarray(confidence, np.float64).ravel()
+    if error.shape != confidence.shape:
+        raise InputError(f"confidence: expected the shape of error {error.shape}, got "
+                         f"{confidence.shape}")
+    if error.size == 0:
+        raise InputError("error: expected at least one judged pixel, got none")
+    if not (np.isfinite(error).all() and np.isfinite(confidence).all()):
+        raise InputError("error, confidence: expected finite values")
+    if int(steps) != steps or steps < 1:
+        raise InputError(f"steps: expected a whole number >= 1, got {steps!r}")
+    bad = (error[np.argsort(-confidence, kind="stable")] > threshold).astype(np.float64)
+    kept_bad = np.cumsum(bad)  # bad pixels among the i + 1 surest
+    n = bad.size
+    kept = [max(1, int(round(n * (1 - k / steps)))) for k in range(int(steps))]
+    curve = np.array([kept_bad[m - 1] / m for m in kept])
+    return curve, float(curve.mean())

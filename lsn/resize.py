@@ -42,10 +42,17 @@ def resize_sparse_disparity(disparity: Tensor, size: tuple[int, int]) -> Tensor:
     return out.view(*disparity.shape[:-2], h, w)
 
 
+def resize_map(values: Tensor, size: tuple[int, int]) -> Tensor:
+    """A dense map ``(B, C, h, w)`` resized bilinearly to ``size = (H, W)``, its values as
+    they are (a confidence, a mask's share)."""
+    if tuple(values.shape[-2:]) == tuple(size):
+        return values
+    return F.interpolate(values, size=size, mode="bilinear", align_corners=False)
+
+
 def upsample_disparity(disparity: Tensor, size: tuple[int, int]) -> Tensor:
     """A dense disparity ``(B, 1, h, w)`` resized bilinearly to ``size = (H, W)``, its values
     multiplied by ``W / w`` (pixels of the new size)."""
     if tuple(disparity.shape[-2:]) == tuple(size):
         return disparity
-    return F.interpolate(disparity, size=size, mode="bilinear",
-                         align_corners=False) * (size[1] / disparity.shape[-1])
+    return resize_map(disparity, size) * (size[1] / disparity.shape[-1])

@@ -11,8 +11,8 @@ from lsn.matching import cost_volume, guidance, hourglass, layers, regression  #
 from lsn.matching.cost_volume import ConcatVolume, concat_volume, concat_volume_conv
 from lsn.matching.guidance import gaussian_modulation, hint_plane, pool_hints
 from lsn.matching.hourglass import Hourglass, HourglassHead
-from lsn.matching.regression import DisparityRegression, disparity_regression
+from lsn.matching.regression import DisparityRegression, disparity_regression, disparity_spread
 
 __all__ = ["ConcatVolume", "DisparityRegression", "Hourglass", "HourglassHead",
-           "concat_volume", "concat_volume_conv", "disparity_regression", "gaussian_modulation",
-           "hint_plane", "pool_hints"]
+           "concat_volume", "concat_volume_conv", "disparity_regression", "disparity_spread",
+           "gaussian_modulation", "hint_plane", "pool_hints"]

@@ -80,6 +80,18 @@ def _band_softmax(z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor) -> Tensor:
     return torch.softmax(logits, dim=-1)
 
 
+def _soft_argmin_plain(z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor) -> Tensor:
+    """:class:`_BandedSoftArgmin`'s forward in plain tensor ops, for ``torch.jit.trace`` and
+    the exporters (an autograd.Function traces to an unserialisable Python call): the
+    same bands and operations, hence the same values; autograd would store every band."""
+    b, _, w, d = z.shape
+    values = torch.arange(d, device=z.device, dtype=z.dtype)
+    lam = lam.to(z.dtype)
+    step = max(1, BAND_ELEMENTS // (b * w * d))
+    return torch.cat([_band_softmax(z, i0[r:r + step], i1[r:r + step], lam[r:r + step]) @ values
+                      for r in range(0, i0.numel(), step)], dim=1)
+
+
 def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int) -> Tensor:
     """Soft-argmin disparity from a low-resolution score volume.
 
@@ -111,6 +123,8 @@ def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int
     z = F.interpolate(cost.reshape(b * h, 1, w, planes), (width, max_disparity),
                       mode="bilinear", align_corners=True).view(b, h, width, max_disparity)
     i0, i1, lam = _rows(height, h, cost.device)
+    if torch.jit.is_tracing() or torch.compiler.is_exporting() or torch.onnx.is_in_onnx_export():
+        return _soft_argmin_plain(z, i0, i1, lam).unsqueeze(1)
     return _BandedSoftArgmin.apply(z, i0, i1, lam).unsqueeze(1)
 
 
@@ -126,3 +140,44 @@ class DisparityRegression(nn.Module):
 
     def extra_repr(self) -> str:
         return f"max_disparity={self.max_disparity}"
+
+
+def disparity_spread(cost: Tensor, size: tuple[int, int], max_disparity: int) -> Tensor:
+    """The spread of the soft-argmin's distribution: its standard deviation, px.
+
+    ``sqrt(sum_k (k - d_hat)^2 * softmax_k(upsample(s)))`` over the same distribution as
+    :func:`disparity_regression` (the same interpolation, in the same bands of rows), with
+    no gradient. A unimodal, peaked distribution gives a small spread; a flat or two-peaked
+    one (occlusions, texture-less surfaces, repetitive patterns) a large one.
+
+    Args: as :func:`disparity_regression`.
+
+    Returns:
+        (B, 1, H, W) float32 (float64 for float64 scores), px, in [0, (D - 1) / 2].
+
+    Example:
+        >>> cost = torch.full((1, 1, 2, 2, 4), -30.0)
+        >>> cost[..., 3] = 30.0           # all mass on one plane: no spread
+        >>> float(disparity_spread(cost, (8, 8), 16).max()) < 1e-6
+        True
+    """
+    check_shape(cost, "cost", "B, C, h, w, D", channels=1)
+    b, _, h, w, planes = cost.shape
+    height, width = size
+    with torch.no_grad():
+        if cost.dtype != torch.float64:
+            cost = cost.float()
+        z = F.interpolate(cost.reshape(b * h, 1, w, planes), (width, max_disparity),
+                          mode="bilinear", align_corners=True).view(b, h, width, max_disparity)
+        i0, i1, lam = _rows(height, h, cost.device)
+        lam = lam.to(z.dtype)
+        values = torch.arange(max_disparity, device=z.device, dtype=z.dtype)
+        out = z.new_empty(b, height, width)
+        step = max(1, BAND_ELEMENTS // (b * width * max_disparity))
+        for r in range(0, height, step):
+            rows = slice(r, r + step)
+            p = _band_softmax(z, i0[rows], i1[rows], lam[rows])
+            mean = p @ values
+            # E[(k - mean)^2] = E[k^2] - mean^2, clamped against rounding below zero
+            out[:, rows] = (p @ values.square() - mean.square()).clamp_(min=0).sqrt_()
+    return out.unsqueeze(1)
