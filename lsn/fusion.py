@@ -31,11 +31,11 @@ from lsn.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_score
                             network_confidence)
 from lsn.confidence_merge import confidence_merge
 from lsn.disparity_range import DisparityRange, round_up16, using_range
-from lsn.feedback import clean_lidar
+from lsn import feedback
 from lsn.errors import InputError
 from lsn.factory import create_model
 from lsn.inference import default_device, predict, right_lidar_from_left, working_range
-from lsn.inputs import prepare_pair
+from lsn.inputs import as_image, lidar_maps_from_points, prepare_pair
 from lsn.resize import resize_map, upsample_disparity
 from lsn.io import to_uint8
 from lsn.data.segments import superpixels
@@ -116,10 +116,11 @@ class FuseResult:
 
 
 def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None, *,
-         model: Any = MODEL, pretrained: bool | str = True, adapt_steps: int = ADAPT_STEPS,
+         calibration: Any = None, model: Any = MODEL, pretrained: bool | str = True, adapt_steps: int = ADAPT_STEPS,
          scale: float = SCALE, predict_scale: float = 1.0, lr: float = LR,
          max_disparity: float | str | None = "auto", classical: Any = CLASSICAL_MATCHER,
-         device: str | torch.device | None = None, progress: bool = True, seed: int = 0,
+         device: str | torch.device | None = None, bf16: bool = False,
+         clean_lidar: bool | None = None, progress: bool = True, seed: int = 0,
          return_details: bool = False) -> np.ndarray | FuseResult:
     """Dense disparity of one rectified stereo pair fused with its Lidar.
 
@@ -141,10 +142,13 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
         left, right: the rectified pair, numpy ``(H, W, 3)`` (uint8, or float in [0, 1])
             or tensors ``(3, H, W)`` / ``(1, 3, H, W)`` in [0, 1].
         lidar_left: the Lidar projected into the left view, ``(H, W)`` disparity in
-            pixels, 0 where there is no point (``lsn.data.lidar_to_disparity`` makes one
-            from points and a calibration); None: pure stereo.
+            pixels, 0 where there is no point; or, with ``calibration``, the raw scan:
+            points ``(N, 3)`` or ``(N, 4)`` in the Lidar's (Velodyne) frame, metres; None:
+            pure stereo.
         lidar_right: the same in the right view; None: derived from the left map by
-            z-buffered forward warping.
+            z-buffered forward warping (or projected from the scan).
+        calibration: with a raw scan, the rig's calibration (an :class:`lsn.data.Calibration`
+            or a KITTI / lsn calibration file) that projects it into both views.
         model: a network from :func:`lsn.create_model` (used as it is, on its device), or
             what :func:`lsn.create_model` takes: a preset, spec or spec file (the lite
             preset by default).
@@ -160,6 +164,9 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
         classical: the classical matcher to merge with: a :data:`lsn.CLASSICAL` name, spec
             or dict (``"sgbm"``), or None (the network's disparity alone).
         device: torch device for a network built here; None: cuda when available, else cpu.
+        bf16: run the network under bfloat16 autocast (:func:`lsn.predict`).
+        clean_lidar: the network's prediction takes the Lidar after a Verify pass
+            (:func:`lsn.predict`); None: the model spec's ``feedback.at_test``.
         progress: show a progress bar while adapting.
         seed: seeds the adaptation (same inputs and seed, same result on one machine).
         return_details: return a :class:`FuseResult` (the per-pixel confidence, the
@@ -182,6 +189,12 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
         if not 0 < value <= 1:
             raise InputError(f"{name}: expected 0 < {name} <= 1, got {value!r}")
     matcher = None if classical is None else CLASSICAL.build(classical)
+    if calibration is not None:
+        if lidar_left is None or lidar_right is not None:
+            raise InputError("lidar_left, lidar_right: with a calibration, expected the raw "
+                             "scan as lidar_left (N x 3 or N x 4 points) and no lidar_right")
+        lidar_left, lidar_right = lidar_maps_from_points(
+            lidar_left, calibration, tuple(as_image(left, "left").shape[-2:]))
     images, lidars, size = _inputs(left, right, lidar_left, lidar_right, predict_scale)
     if isinstance(model, torch.nn.Module):
         dev = next(model.parameters()).device
@@ -207,13 +220,15 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             net = trainer.net.eval()
         with using_range(net, chosen.max_disparity):
             with capture_scores(net) as scores:
-                own = predict(net, images[0], images[1], hints[0], hints[1], max_disparity=None)
+                own = predict(net, images[0], images[1], hints[0], hints[1], bf16=bf16,
+                              clean_lidar=clean_lidar, max_disparity=None)
             own_confidence = network_confidence(scores, *own.shape[-2:])[0, 0].cpu().numpy()
             kept = None
             if lidars[0] is not None:
                 lidar_l, lidar_r = (x.to(dev) for x in lidars)
-                filtered = clean_lidar(net, build_filter(net.spec.filter).to(dev),
-                                       images[0].to(dev), images[1].to(dev), lidar_l, lidar_r)
+                filtered = feedback.clean_lidar(net, build_filter(net.spec.filter).to(dev),
+                                                images[0].to(dev), images[1].to(dev),
+                                                lidar_l, lidar_r)
                 kept = filtered.mask_left[0, 0].cpu().numpy()
     own = own[0, 0].cpu().numpy()
     lidar_np = None if lidars[0] is None else lidars[0][0, 0].cpu().numpy()

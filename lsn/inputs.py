@@ -142,6 +142,56 @@ def as_disparity(x: Any, name: str = "disparity") -> Tensor | None:
     return t[None, None].contiguous()
 
 
+def as_points(x: Any, name: str = "points") -> Tensor:
+    """A point cloud as ``(N, 3)`` float64 x, y, z in metres (a 4th column, the
+    reflectance, is dropped).
+
+    Accepted: NumPy arrays or tensors ``(N, 3)`` or ``(N, 4)`` (KITTI's Velodyne rows).
+
+    Raises:
+        TypeError / ValueError naming ``name``: wrong type or layout, no points, NaN or inf.
+    """
+    t, _ = _as_tensor(x, name, "points (N, 3) or (N, 4) in metres")
+    if t.dim() != 2 or t.shape[1] not in (3, 4):
+        raise InputError(f"{name}: expected points of shape (N, 3) or (N, 4) (x, y, z metres "
+                         f"[, reflectance]), got shape {tuple(t.shape)}")
+    if t.dtype == torch.bool or not (t.is_floating_point() or t.dtype in (torch.int32,
+                                                                          torch.int64)):
+        raise InputTypeError(f"{name}: expected float coordinates, got {t.dtype}")
+    if t.shape[0] == 0:
+        raise InputError(f"{name}: expected at least one point, got an empty cloud")
+    t = t[:, :3].to(torch.float64)
+    if not bool(torch.isfinite(t).all()):
+        raise InputError(f"{name}: expected finite coordinates, got "
+                         f"{int((~torch.isfinite(t)).any(dim=1).sum())} points with nan or inf")
+    return t.contiguous()
+
+
+def lidar_maps_from_points(points: Any, calibration: Any, size: tuple[int, int],
+                           name: str = "lidar_left") -> tuple[Tensor, Tensor]:
+    """The left and right Lidar disparity maps ``(1, 1, H, W)`` px of a point cloud in the
+    Lidar's frame (:func:`as_points`), projected with ``calibration`` (a
+    :class:`lsn.data.Calibration`, or a calibration file :func:`lsn.data.read_calibration`
+    reads) into images of ``size = (H, W)``; z-buffered (the nearest point wins a pixel)."""
+    from lsn.data.calibration import Calibration, read_calibration
+    from lsn.data.geometry import lidar_disparity_maps
+
+    cloud = as_points(points, name)
+    if isinstance(calibration, (str, Path)):
+        calibration = read_calibration(calibration)
+    if not isinstance(calibration, Calibration):
+        raise InputTypeError(f"calibration: expected an lsn.data.Calibration or a calibration "
+                             f"file, got {_describe(calibration)}")
+    maps = lidar_disparity_maps(cloud, calibration, *size)
+    if not any(bool((m > 0).any()) for m in maps):
+        import warnings
+
+        warnings.warn(f"{name}: none of the {cloud.shape[0]} points projects into the "
+                      f"{size[0]} x {size[1]} images (is the calibration the camera's?)",
+                      stacklevel=3)
+    return maps[0][None].float(), maps[1][None].float()
+
+
 def prepare_pair(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                  scale: float = 1.0) -> tuple[list[Tensor], list[Tensor | None], tuple[int, int]]:
     """Checked inputs of one pair at ``scale`` times their size.

@@ -135,3 +135,45 @@ def test_nearest_fill_against_brute_force():
 def test_nearest_fill_rejects_an_empty_scan():
     with pytest.raises(ValueError, match="empty"):
         nearest_fill(np.zeros((4, 4)))
+
+
+# -- a raw scan with its calibration --------------------------------------------------------
+def _rig_and_scan():
+    from lsn.data.calibration import Calibration
+
+    f, cx, cy, baseline = 100.0, 64.0, 32.0, 0.5
+    calib = Calibration(P_left=[[f, 0, cx, 0], [0, f, cy, 0], [0, 0, 1, 0]],
+                        P_right=[[f, 0, cx, -f * baseline], [0, f, cy, 0], [0, 0, 1, 0]])
+    rng = np.random.default_rng(3)
+    z = rng.uniform(5.0, 20.0, 400)  # identity T_velo_to_cam: points in the camera frame
+    u, v = rng.uniform(0, 128, 400), rng.uniform(0, 64, 400)
+    points = np.stack([(u - cx) * z / f, (v - cy) * z / f, z, rng.random(400)], axis=1)
+    return calib, points.astype(np.float32)
+
+
+def test_a_raw_scan_with_its_calibration_equals_its_projected_maps(pair):
+    from lsn.data.geometry import lidar_disparity_maps
+
+    left, right, _ = pair
+    calib, points = _rig_and_scan()
+    maps = lidar_disparity_maps(torch.from_numpy(points[:, :3]).double(), calib, 64, 128)
+    assert (maps[0] > 0).sum() > 300
+    by_maps = lsn.fuse(left, right, maps[0][0].float().numpy(), maps[1][0].float().numpy(),
+                       **KW)
+    by_points = lsn.fuse(left, right, points, calibration=calib, **KW)
+    assert np.array_equal(by_maps, by_points)
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    (dict(lidar_left=None), ValueError, "with a calibration, expected the raw scan"),
+    (dict(lidar_left=np.zeros((5, 2))), ValueError, r"lidar_left: expected points of shape"),
+    (dict(lidar_left=np.zeros((0, 3))), ValueError, "lidar_left: expected at least one point"),
+    (dict(lidar_left=np.full((2, 3), np.nan)), ValueError, "finite coordinates"),
+    (dict(lidar_left=np.ones((2, 3)), calibration=3), TypeError, "calibration: expected"),
+])
+def test_bad_scans_name_the_argument(pair, kwargs, error, message):
+    left, right, _ = pair
+    calib, _ = _rig_and_scan()
+    kwargs = {"calibration": calib, **kwargs}
+    with pytest.raises(error, match=message):
+        lsn.fuse(left, right, **kwargs, **KW)
