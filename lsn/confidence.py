@@ -53,10 +53,6 @@ LIDAR_WEIGHT = 1.0
 CLASSICAL_WEIGHT = 1.0
 """Weight of the classical matcher's agreement at its kept pixels, likewise."""
 
-PNG_SCALE = 65535
-"""A confidence c is written to a 16-bit PNG as ``round(c * PNG_SCALE)``."""
-
-
 class Scores:
     """The last scores a network regressed a disparity from (see :func:`capture_scores`).
 
@@ -154,10 +150,3 @@ def blend(own: np.ndarray, disparity: np.ndarray,
         total += np.where(there, weight * agreement, 0.0)
         weights += np.where(there, weight, 0.0)
     return (total / weights).astype(np.float32)
-
-
-def to_png_values(confidence: Tensor | np.ndarray) -> np.ndarray:
-    """A confidence map (values in [0, 1]) as uint16 values of a 16-bit PNG
-    (``round(c * 65535)``)."""
-    c = confidence.detach().cpu().numpy() if isinstance(confidence, Tensor) else confidence
-    return np.round(np.clip(np.asarray(c, np.float64), 0, 1) * PNG_SCALE).astype(np.uint16)

@@ -234,6 +234,31 @@ def write_depth_png(path: PathLike, depth: object) -> None:
     _write_uint16_map(path, depth, "depth", "m")
 
 
+CONFIDENCE_PNG_SCALE = 65535
+"""A confidence c in [0, 1] is stored in a 16-bit PNG as ``round(c * 65535)``."""
+
+
+def read_confidence_png(path: PathLike) -> np.ndarray:
+    """A confidence PNG (:func:`write_confidence_png`) as float32 ``(H, W)`` in [0, 1]."""
+    array = read_raw_image(path)
+    if array.dtype != np.uint16 or array.ndim != 2:
+        channels = 1 if array.ndim == 2 else array.shape[2]
+        raise InputError(f"{str(path)!r}: expected a 16-bit single-channel confidence PNG "
+                         f"(c * {CONFIDENCE_PNG_SCALE}), got {array.dtype} with {channels} "
+                         "channel(s)")
+    return (array.astype(np.float64) / CONFIDENCE_PNG_SCALE).astype(np.float32)
+
+
+def write_confidence_png(path: PathLike, confidence: object) -> None:
+    """Write a confidence map in [0, 1] (NumPy ``(H, W)`` or a tensor ``(1, H, W)`` /
+    ``(1, 1, H, W)``) as a 16-bit grey PNG of ``round(c * 65535)``, atomically."""
+    array = _map_array(confidence, "confidence").astype(np.float64)
+    if not np.isfinite(array).all() or (array.size and not 0 <= array.min() <= array.max() <= 1):
+        raise InputError("confidence: expected finite values in [0, 1]")
+    encoded = np.round(array * CONFIDENCE_PNG_SCALE).astype(np.uint16)
+    atomic_write_bytes(path, _encode(encoded, Path(path)))
+
+
 # -- PFM -----------------------------------------------------------------------------------
 def read_pfm(path: PathLike) -> np.ndarray:
     """A PFM file as float32 ``(H, W)`` (``Pf``) or ``(H, W, 3)`` (``PF``), top row first.

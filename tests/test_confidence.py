@@ -13,7 +13,7 @@ import torch.nn.functional as F
 
 import lsn
 from lsn.confidence import (AGREEMENT_SCALE, SPREAD_SCALE, blend, capture_scores,
-                            spread_confidence, to_png_values)
+                            spread_confidence)
 from lsn.matching.regression import disparity_regression, disparity_spread
 from lsn.metrics import sparsification
 from model_tiny import tiny_spec
@@ -81,11 +81,10 @@ def test_blend_rejects_maps_of_another_shape():
         blend(np.zeros((1, 3)), np.zeros((1, 3)), (np.zeros((3, 1)), 1.0))
 
 
-def test_spread_confidence_and_png_values():
+def test_spread_confidence():
     spread = torch.tensor([0.0, SPREAD_SCALE, 1e6])
     assert torch.allclose(spread_confidence(spread), torch.tensor([1.0, math.exp(-1), 0.0]))
     assert np.allclose(spread_confidence(spread.numpy()), [1.0, math.exp(-1), 0.0])
-    assert to_png_values(np.array([0.0, 0.5, 1.0, 2.0])).tolist() == [0, 32768, 65535, 65535]
 
 
 # -- capture and predict ---------------------------------------------------------------------

@@ -162,3 +162,21 @@ def test_points_round_trip(tmp_path):
     (tmp_path / "bad.bin").write_bytes(b"\0" * 12)
     with pytest.raises(ValueError, match="expected KITTI Velodyne float32 rows of 4"):
         read_points(tmp_path / "bad.bin")
+
+
+def test_confidence_png_round_trip_and_errors(tmp_path):
+    from lsn.io import read_confidence_png, write_confidence_png
+
+    c = np.array([[0.0, 0.5, 1.0], [1 / 65535, 0.25, 0.999]], np.float32)
+    write_confidence_png(tmp_path / "c.png", c)
+    raw = read_raw_image(tmp_path / "c.png")
+    assert raw.dtype == np.uint16 and raw.tolist() == [[0, 32768, 65535], [1, 16384, 65469]]
+    assert np.abs(read_confidence_png(tmp_path / "c.png") - c).max() <= 0.5 / 65535
+    write_confidence_png(tmp_path / "t.png", torch.from_numpy(c)[None, None])
+    assert np.array_equal(read_raw_image(tmp_path / "t.png"), raw)
+    for bad in (np.full((2, 2), 1.5), np.full((2, 2), np.nan), np.full((2, 2), -0.1)):
+        with pytest.raises(ValueError, match=r"confidence: expected finite values in \[0, 1\]"):
+            write_confidence_png(tmp_path / "bad.png", bad)
+    write_image(tmp_path / "rgb.png", np.zeros((2, 2, 3), np.uint8))
+    with pytest.raises(ValueError, match="expected a 16-bit single-channel confidence PNG"):
+        read_confidence_png(tmp_path / "rgb.png")

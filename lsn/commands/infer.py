@@ -1,11 +1,36 @@
 """``lsn infer``: dense disparity for a stereo pair or a folder of pairs, with optional Lidar.
 
+Each frame goes through :func:`lsn.fuse`, the library's main entry point: the network (the
+one ``--model`` / ``--checkpoint`` load) merged with a left-right checked SGBM where SGBM
+is sure (``--classical none``: the network alone). A raw scan (``--lidar scan.bin`` with
+``--calib``) is handed to it as points with the calibration, which projects them into both
+views; a Lidar disparity PNG is used as it is.
+
 Outputs, one file per frame under ``--out`` (the frame's name is the left image's stem)::
 
-    OUT/disparity/NAME.png   KITTI 16-bit disparity (px x 256), the input's size
-    OUT/depth/NAME.png       KITTI 16-bit depth (m x 256), where focal and baseline are known
-                             (a calibration file, or --focal and --baseline)
-    OUT/color/NAME.png       colour preview of the disparity (turbo)
+    OUT/disparity/NAME.png   KITTI 16-bit disparity (px x 256, 0 = no value), the input's size
+    OUT/depth/NAME.png       KITTI 16-bit depth (m x 256, 0 = no value), where focal and
+                             baseline are known (a calibration file, or --focal and --baseline)
+    OUT/confidence/NAME.png  16-bit grey confidence of the disparity: round(c x 65535) for c in
+                             [0, 1] (lsn.io.read_confidence_png reads it),
+                             every pixel, whatever --min-confidence
+    OUT/color/NAME.png       colour preview of the disparity (turbo; no value = black)
+    OUT/pointcloud/NAME.ply  with --pointcloud: the fused depth as coloured points, binary
+                             little-endian PLY (lsn.pointcloud.write_ply): float x, y, z (m),
+                             uchar red, green, blue (the left image), float confidence
+
+``--min-confidence C`` (0..1, default 0) writes the pixels whose confidence is below C as
+"no value": 0 in the disparity and depth PNGs (KITTI's convention), black in the preview,
+left out of the point cloud.
+
+The point cloud is in the rectified left camera's frame: x right, y down, z forward,
+metres, origin at its optical centre. A pixel (u, v) with disparity D > 0 is the point
+Z = f B / (D + doffs), X = (u - cx) Z / f, Y = (v - cy) Z / f, with f, cx, cy from the
+calibration's P_left (P_left[0, 0], P_left[0, 2], P_left[1, 2]) and B its baseline; or
+--focal, --baseline and --principal CX CY (default: the image centre, ((W - 1) / 2,
+(H - 1) / 2)). KITTI's P2 has a 4th column too, camera 2's offset from the reference camera
+0: the left camera's own frame ignores it (:mod:`lsn.pointcloud`). Points farther than
+--max-depth (80 m, KITTI's range) are left out.
 
 Every file is written atomically (temporary name + rename).
 """
@@ -13,6 +38,7 @@ Every file is written atomically (temporary name + rename).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -27,6 +53,7 @@ EXAMPLE = """lsn infer left.png right.png --out out/                     # stere
 lsn infer left.png right.png --lidar scan.bin --calib calib.txt   # Velodyne scan + KITTI calib
 lsn infer left.png right.png --lidar lidar.png --focal 721.5 --baseline 0.54   # disparity PNG
 lsn infer --folder my_rig/ --out out/ --scale 0.5                 # left/, right/, points/, calib.txt
+lsn infer l.png r.png --lidar scan.bin --calib calib.txt --pointcloud --min-confidence 0.3
 lsn infer l.png r.png --model lidarstereonet --checkpoint runs/a/last.pt --device cuda --bf16"""
 
 
@@ -104,7 +131,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cameras", type=int, nargs=2, default=(2, 3), metavar=("L", "R"),
                         help="KITTI camera ids of the left and right images (default: 2 3)")
     parser.add_argument("--out", default="lsn_infer",
-                        help="output folder: disparity/, depth/, color/ (default: lsn_infer)")
+                        help="output folder: disparity/, depth/, confidence/, color/ and "
+                        "pointcloud/ (default: lsn_infer)")
     parser.add_argument("--max-disparity", default="auto",
                         help="disparity range searched, px of the input: 'auto' (default: from "
                         "the Lidar's range, or SGBM's without a Lidar; never below the "
@@ -113,6 +141,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--color-max", type=float, default=None,
                         help="disparity shown with the last colour of the previews (default: "
                         "each map's largest)")
+    parser.add_argument("--classical", choices=("sgbm", "none"), default="sgbm",
+                        help="the classical matcher lsn.fuse merges the network with: 'sgbm' "
+                        "(default: a left-right checked SGBM, kept where it is sure) or "
+                        "'none' (the network alone)")
+    parser.add_argument("--min-confidence", type=float, default=0.0, metavar="C",
+                        help="pixels whose confidence (0..1, OUT/confidence/) is below C are "
+                        "written as no value: 0 in the disparity and depth PNGs, black in the "
+                        "preview, left out of the point cloud (default: 0, keep all)")
+    parser.add_argument("--pointcloud", action="store_true",
+                        help="also write OUT/pointcloud/NAME.ply: the depth as coloured points "
+                        "(binary PLY, x right, y down, z forward in metres in the rectified "
+                        "left camera); needs --calib or --focal and --baseline")
+    parser.add_argument("--principal", type=float, nargs=2, default=None, metavar=("CX", "CY"),
+                        help="principal point of the left camera in px, for --pointcloud with "
+                        "--focal and --baseline (default: the image centre; a calibration "
+                        "gives its own)")
+    parser.add_argument("--max-depth", type=float, default=80.0,
+                        help="points farther than this are left out of the point cloud, m "
+                        "(default: 80, KITTI's range)")
     add_model_options(parser)
     add_runtime_options(parser)
 
@@ -201,14 +248,43 @@ def read_calibration_arg(path: Path, what: str, cameras, need_lidar: bool):
     return calibration
 
 
-def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, where: str = ""):
-    """Read one frame: ``(left, right, lidar_left, lidar_right, camera)`` where images are
-    ``H x W x 3`` float arrays, Lidar maps ``(1, 1, H, W)`` tensors in px or None, and
-    ``camera`` is ``(focal px, baseline m, doffs px)`` or None."""
+@dataclass
+class LoadedFrame:
+    """One frame read for :func:`lsn.fuse`.
+
+    Attributes:
+        left, right: ``H x W x 3`` float32 images in [0, 1].
+        lidar_left, lidar_right: Lidar disparity maps ``(1, 1, H, W)`` px (0 = no point) to
+            pass as they are, or None.
+        scan: the raw scan ``(N, 3|4)`` float32 in the Lidar's frame, to pass with
+            ``calibration`` (then ``lidar_left`` is None), or None.
+        calibration: the frame's calibration, or None.
+        camera: ``(focal px, baseline m, doffs px)`` or None.
+        principal: ``(cx, cy)`` px of the left camera where ``camera`` is known, else None.
+        lidar_points: pixels of the left view with a Lidar point.
+    """
+
+    left: object
+    right: object
+    lidar_left: object = None
+    lidar_right: object = None
+    scan: object = None
+    calibration: object = None
+    camera: tuple[float, float, float] | None = None
+    principal: tuple[float, float] | None = None
+    lidar_points: int = 0
+
+
+def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, principal=None,
+               where: str = "") -> LoadedFrame:
+    """Read one frame (:class:`LoadedFrame`). A scan with a calibration stays raw points for
+    :func:`lsn.fuse` to project, unless a right Lidar PNG is given: then its left map is
+    projected here. ``principal`` is ``(cx, cy)`` for ``focal`` / ``baseline`` (default:
+    the image centre)."""
     import torch
 
     from lsn.data.folder import POINT_SUFFIXES
-    from lsn.data.geometry import lidar_disparity_maps
+    from lsn.data.geometry import lidar_to_disparity
     from lsn.inference import right_lidar_from_left
     from lsn.io import read_points
 
@@ -230,33 +306,42 @@ def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, where
             print(f"lsn infer: warning: the calibration is for {calibration.image_size[0]} x "
                   f"{calibration.image_size[1]} images, the pair is {height} x {width}",
                   file=sys.stderr)
-    lidar_left = lidar_right = None
+    loaded = LoadedFrame(left, right, calibration=calibration)
     if frame.lidar is not None:
         if points:
             if calibration is None:
                 raise UsageError(f"{lidar_name}: a point cloud ({frame.lidar.name}) needs a "
                                  "calibration to project it (--calib: a KITTI calib file)")
             try:
-                cloud = torch.from_numpy(read_points(frame.lidar))
+                scan = read_points(frame.lidar)
             except ValueError as error:
                 raise UsageError(f"{lidar_name}: {error}") from None
-            maps = lidar_disparity_maps(cloud, calibration, height, width)
-            lidar_left, lidar_right = (m[None] for m in maps)
+            # the left map: the points the message counts, and the input with a right PNG
+            lidar_left = lidar_to_disparity(torch.from_numpy(scan), calibration, height,
+                                            width)[None]
+            loaded.lidar_points = int((lidar_left > 0).sum())
+            if frame.lidar_right is None:
+                loaded.scan = scan              # lsn.fuse projects it into both views
+            else:
+                loaded.lidar_left = lidar_left
         else:
-            lidar_left = _read_lidar_png(frame.lidar, lidar_name, height, width)
+            loaded.lidar_left = _read_lidar_png(frame.lidar, lidar_name, height, width)
+            loaded.lidar_points = int((loaded.lidar_left > 0).sum())
     if frame.lidar_right is not None:
-        if lidar_left is None:
+        if loaded.lidar_left is None:
             raise UsageError(f"{where}lidar-right: given without a left Lidar (--lidar)")
-        lidar_right = _read_lidar_png(frame.lidar_right, f"{where}lidar-right" if where
-                                      else "--lidar-right", height, width)
-    elif lidar_left is not None and lidar_right is None:
-        lidar_right = right_lidar_from_left(lidar_left)
-    camera = None
+        loaded.lidar_right = _read_lidar_png(frame.lidar_right, f"{where}lidar-right" if where
+                                             else "--lidar-right", height, width)
+    elif loaded.lidar_left is not None:
+        loaded.lidar_right = right_lidar_from_left(loaded.lidar_left)
     if calibration is not None:
-        camera = (calibration.focal, calibration.baseline, calibration.doffs)
+        loaded.camera = (calibration.focal, calibration.baseline, calibration.doffs)
+        loaded.principal = (float(calibration.P_left[0, 2]), float(calibration.P_left[1, 2]))
     elif focal is not None:
-        camera = (focal, baseline, 0.0)
-    return left, right, lidar_left, lidar_right, camera
+        loaded.camera = (focal, baseline, 0.0)
+        loaded.principal = ((width - 1) / 2, (height - 1) / 2) if principal is None else (
+            float(principal[0]), float(principal[1]))
+    return loaded
 
 
 def _read_lidar_png(path: Path, what: str, height: int, width: int):
@@ -278,26 +363,81 @@ def _read_lidar_png(path: Path, what: str, height: int, width: int):
 
 
 # -- outputs -----------------------------------------------------------------------------------
-def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None) -> dict:
-    """Write disparity, depth (when ``camera`` is known) and the colour preview of one frame;
-    return ``{kind: path}``."""
+@dataclass
+class CloudOptions:
+    """What ``--pointcloud`` needs beside the disparity: the left image's colours (uint8
+    ``H x W x 3``), the principal point ``(cx, cy)`` px, and the farthest depth kept, m."""
+
+    colors: object
+    principal: tuple[float, float]
+    max_depth: float = 80.0
+
+
+def _as_map(x):
+    """An ``(H, W)`` float32 NumPy map of a NumPy array or a tensor ``(1, 1, H, W)``."""
+    import numpy as np
+    import torch
+
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu().to(torch.float32).numpy()
+    array = np.asarray(x, np.float32)
+    while array.ndim > 2 and array.shape[0] == 1:
+        array = array[0]
+    return array
+
+
+def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *,
+                  confidence=None, min_confidence: float = 0.0,
+                  cloud: CloudOptions | None = None) -> dict:
+    """Write the outputs of one frame (see the module); return ``{kind: path}``.
+
+    Args:
+        disparity: ``(H, W)`` px (NumPy, as :func:`lsn.fuse` gives it) or a tensor
+            ``(1, 1, H, W)``.
+        camera: ``(focal px, baseline m, doffs px)`` or None (no depth, no point cloud).
+        max_disparity: the preview's last colour, px (None: the map's largest).
+        confidence: ``(H, W)`` in [0, 1], or None: no confidence PNG, nothing masked.
+        min_confidence: pixels whose confidence is below it are written as no value.
+        cloud: write the point cloud (needs ``camera``), or None.
+    """
+    import numpy as np
     import torch
 
     from lsn.data.geometry import disparity_to_depth
-    from lsn.io import PNG_MAX, write_depth_png, write_disparity_png, write_image
+    from lsn.io import (PNG_MAX, to_uint8, write_confidence_png, write_depth_png,
+                        write_disparity_png, write_image)
+    from lsn.pointcloud import disparity_to_camera_points, write_ply
     from lsn.viz import colorize_disparity
 
-    d = disparity.detach().cpu().to(torch.float32)[0, 0].clamp(0.0, PNG_MAX)
+    d = np.clip(np.nan_to_num(_as_map(disparity)), 0.0, PNG_MAX).astype(np.float32)
+    c = None if confidence is None else _as_map(confidence)
+    if c is not None and min_confidence > 0:
+        d = np.where(c >= min_confidence, d, np.float32(0.0))
     paths = {"disparity": out / "disparity" / f"{name}.png"}
     write_disparity_png(paths["disparity"], d)
+    depth = None
     if camera is not None:
         focal, baseline, doffs = camera
-        depth = disparity_to_depth(d.to(torch.float64), focal, baseline, doffs)
-        depth = torch.where(depth <= PNG_MAX, depth, torch.zeros_like(depth))
+        depth = disparity_to_depth(torch.from_numpy(d).to(torch.float64), focal, baseline,
+                                   doffs).numpy()
         paths["depth"] = out / "depth" / f"{name}.png"
-        write_depth_png(paths["depth"], depth)
+        write_depth_png(paths["depth"], np.where(depth <= PNG_MAX, depth, 0.0))
+    if c is not None:
+        paths["confidence"] = out / "confidence" / f"{name}.png"
+        write_confidence_png(paths["confidence"], c)
     paths["color"] = out / "color" / f"{name}.png"
     write_image(paths["color"], colorize_disparity(d, max_disparity))
+    if cloud is not None:
+        if camera is None or depth is None:
+            raise UsageError("--pointcloud: needs the camera's focal length and baseline "
+                             "(--calib, or --focal and --baseline)")
+        focal, baseline, doffs = camera
+        keep = (depth > 0) & (depth <= cloud.max_depth)
+        points = disparity_to_camera_points(d, focal, baseline, *cloud.principal, doffs,
+                                            mask=keep)
+        colors = to_uint8(cloud.colors)[keep]
+        paths["pointcloud"] = out / "pointcloud" / f"{name}.ply"
+        write_ply(paths["pointcloud"], points, colors, None if c is None else c[keep])
     return paths
 
 
@@ -320,8 +460,24 @@ def _max_disparity(value: str) -> float | str | None:
     return number
 
 
+def _check_output_options(args: argparse.Namespace) -> None:
+    if not 0 <= args.min_confidence <= 1:
+        raise UsageError(f"--min-confidence: expected a number in [0, 1], got "
+                         f"{args.min_confidence}")
+    if not args.max_depth > 0:
+        raise UsageError(f"--max-depth: expected a positive number of metres, got "
+                         f"{args.max_depth}")
+    if args.principal is not None:
+        if args.focal is None:
+            raise UsageError("--principal: only with --focal and --baseline (a calibration "
+                             "gives its own principal point)")
+        if not all(math.isfinite(v) for v in args.principal):
+            raise UsageError(f"--principal: expected two finite numbers (px), got "
+                             f"{args.principal}")
+
+
 def run(args: argparse.Namespace) -> int:
-    from lsn.inference import predict
+    from lsn.fusion import fuse
 
     check_model_options(args)
     if args.folder is not None:
@@ -344,15 +500,21 @@ def run(args: argparse.Namespace) -> int:
             args.focal is not None and not (args.focal > 0 and args.baseline > 0)):
         raise UsageError(f"--focal, --baseline: expected both, positive (px, m), got "
                          f"{args.focal}, {args.baseline}")
+    _check_output_options(args)
     max_disparity = _max_disparity(args.max_disparity)
     device = apply_runtime_options(args)
     folder = args.folder is not None
     cameras = tuple(args.cameras)
 
-    def load(frame: Frame):
+    def load(frame: Frame) -> LoadedFrame:
         where = f"frame {frame.name!r}: " if folder else ""
-        return load_frame(frame, cameras=cameras, focal=args.focal, baseline=args.baseline,
-                          where=where)
+        loaded = load_frame(frame, cameras=cameras, focal=args.focal, baseline=args.baseline,
+                            principal=args.principal, where=where)
+        if args.pointcloud and loaded.camera is None:
+            raise UsageError(f"--pointcloud: {where}needs the camera's focal length and "
+                             "baseline: give --calib (a calibration file) or --focal and "
+                             "--baseline")
+        return loaded
 
     start = time.perf_counter()
     first = load(frames[0])  # bad input is reported before the model is built
@@ -361,13 +523,24 @@ def run(args: argparse.Namespace) -> int:
     for index, frame in enumerate(frames):
         if index:
             start = time.perf_counter()
-        left, right, lidar_left, lidar_right, camera = first if index == 0 else load(frame)
-        disparity = predict(net, left, right, lidar_left, lidar_right, bf16=args.bf16,
-                            clean_lidar=args.clean_lidar, scale=args.scale,
-                            max_disparity=max_disparity)
-        paths = write_outputs(out, frame.name, disparity, camera, args.color_max)
-        points = 0 if lidar_left is None else int((lidar_left > 0).sum())
+        loaded = first if index == 0 else load(frame)
+        if loaded.scan is not None:  # a raw scan: lsn.fuse projects it with the calibration
+            lidar = {"lidar_left": loaded.scan, "calibration": loaded.calibration}
+        else:
+            lidar = {"lidar_left": loaded.lidar_left, "lidar_right": loaded.lidar_right}
+        result = fuse(loaded.left, loaded.right, **lidar, model=net, predict_scale=args.scale,
+                      max_disparity=max_disparity,
+                      classical=None if args.classical == "none" else args.classical,
+                      bf16=args.bf16, clean_lidar=args.clean_lidar, progress=False,
+                      seed=0 if args.seed is None else args.seed, return_details=True)
+        cloud = None
+        if args.pointcloud:
+            cloud = CloudOptions(loaded.left, loaded.principal, args.max_depth)
+        paths = write_outputs(out, frame.name, result.disparity, loaded.camera,
+                              args.color_max, confidence=result.confidence,
+                              min_confidence=args.min_confidence, cloud=cloud)
+        left = loaded.left
         print(f"[{index + 1}/{len(frames)}] {frame.name}: {left.shape[1]}x{left.shape[0]}, "
-              f"{points} Lidar points, {time.perf_counter() - start:.1f} s -> "
+              f"{loaded.lidar_points} Lidar points, {time.perf_counter() - start:.1f} s -> "
               + ", ".join(str(p) for p in paths.values()), flush=True)
     return 0

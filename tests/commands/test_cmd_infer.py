@@ -26,7 +26,9 @@ def test_infer_kitti_frame_with_velodyne_and_calibration(shared, run_lsn, model_
                              f["calib"], "--out", tmp_path, "--scale", SCALE, *model_args)
     assert code == 0, err
     raw = check_png(tmp_path / "disparity" / "000001.png", shape)
-    assert (raw > 0).mean() > 0.99          # dense
+    # dense; lsn.fuse takes a few of SGBM's valid 0 px disparities (far away, at the 1/8
+    # scale of the test) that a KITTI PNG can only write as "no value": about 1 %
+    assert (raw > 0).mean() > 0.98
     depth = check_png(tmp_path / "depth" / "000001.png", shape)
     assert (depth > 0).any()
     color = read_raw_image(tmp_path / "color" / "000001.png")
@@ -183,3 +185,94 @@ def test_bad_options(run_lsn, model_args, small_pair):
                           "--max-disparity", "'auto', 'model' or a positive number")
     assert_one_line_error(run_lsn("infer", *small_pair, "--max-disparity", "-5", *model_args),
                           "--max-disparity")
+
+
+# -- confidence, --min-confidence, --classical --------------------------------------------------
+def confidence_of(out, name="left"):
+    raw = check_png(out / "confidence" / f"{name}.png", (48, 64))
+    return raw
+
+
+def test_confidence_png_and_min_confidence(run_lsn, model_args, small_pair, tmp_path):
+    args = ("infer", *small_pair, "--focal", "100", "--baseline", "0.1", *model_args)
+    code, out, err = run_lsn(*args, "--out", tmp_path / "all", "--min-confidence", "0")
+    assert code == 0, err
+    assert "confidence/left.png" in out
+    conf = confidence_of(tmp_path / "all")           # uint16, the input's size
+    assert conf.max() > 0 and conf.min() < 65535
+    dense = read_raw_image(tmp_path / "all" / "disparity" / "left.png")
+    assert (dense > 0).mean() > 0.98                  # --min-confidence 0 keeps everything
+
+    code, _, err = run_lsn(*args, "--out", tmp_path / "none", "--min-confidence", "1.0")
+    assert code == 0, err
+    assert np.array_equal(confidence_of(tmp_path / "none"), conf)   # written whole
+    disparity = read_raw_image(tmp_path / "none" / "disparity" / "left.png")
+    depth = read_raw_image(tmp_path / "none" / "depth" / "left.png")
+    color = read_raw_image(tmp_path / "none" / "color" / "left.png")
+    below = conf < 65535                               # confidence under 1
+    assert (disparity[below] == 0).all() and (depth[below] == 0).all()
+    assert (color[below] == 0).all()                   # black in the preview
+    assert (disparity == 0).mean() > 0.99
+
+    threshold = float(np.median(conf)) / 65535
+    code, _, err = run_lsn(*args, "--out", tmp_path / "half", "--min-confidence",
+                           f"{threshold:.6f}")
+    assert code == 0, err
+    half = read_raw_image(tmp_path / "half" / "disparity" / "left.png")
+    c = conf / 65535
+    low, high = c < threshold - 1e-4, c > threshold + 1e-4
+    assert low.any() and high.any()
+    assert (half[low] == 0).all()
+    assert np.array_equal(half[high], dense[high])     # the rest as without a threshold
+
+
+def test_classical_none_is_the_network_alone(run_lsn, model_args, small_pair, tmp_path):
+    for classical in ("none", "sgbm"):
+        code, _, err = run_lsn("infer", *small_pair, "--classical", classical,
+                               "--out", tmp_path / classical, *model_args)
+        assert code == 0, err
+    none = read_raw_image(tmp_path / "none" / "disparity" / "left.png")
+    sgbm = read_raw_image(tmp_path / "sgbm" / "disparity" / "left.png")
+    assert (none > 0).mean() > 0.98
+    assert not np.array_equal(none, sgbm)
+
+
+def test_pointcloud_with_focal_and_baseline(run_lsn, model_args, small_pair, tmp_path):
+    from lsn.pointcloud import camera_points_to_disparity, read_ply
+
+    f, b = 100.0, 0.1
+    for principal in (None, (30.0, 20.0)):
+        out = tmp_path / str(principal)
+        extra = () if principal is None else ("--principal", *principal)
+        code, text, err = run_lsn("infer", *small_pair, "--focal", f, "--baseline", b,
+                                  "--pointcloud", "--max-depth", "4", *extra, "--out", out,
+                                  *model_args)
+        assert code == 0, err
+        assert "pointcloud/left.ply" in text
+        cloud = read_ply(out / "pointcloud" / "left.ply")
+        assert cloud["points"].dtype == np.float32 and cloud["confidence"].dtype == np.float32
+        assert len(cloud["points"]) > 0 and (cloud["points"][:, 2] <= 4).all()
+        cx, cy = (31.5, 23.5) if principal is None else principal   # default: the centre
+        back = camera_points_to_disparity(cloud["points"], f, b, cx, cy, (48, 64))
+        written = read_disparity_png(out / "disparity" / "left.png")
+        there = back > 0
+        assert there.sum() == len(cloud["points"])    # one point a pixel, on its own pixel
+        assert np.abs(back[there] - written[there]).max() <= 1 / 512 + 1e-4
+        assert (written[~there & (written > 0)] <= f * b / 4 + 1 / 256).all()  # beyond 4 m
+
+
+def test_bad_output_options(run_lsn, model_args, small_pair):
+    assert_one_line_error(run_lsn("infer", *small_pair, "--min-confidence", "2", *model_args),
+                          "--min-confidence", "[0, 1]", "2")
+    assert_one_line_error(run_lsn("infer", *small_pair, "--min-confidence", "-0.1",
+                                  *model_args), "--min-confidence")
+    assert_one_line_error(run_lsn("infer", *small_pair, "--pointcloud", *model_args),
+                          "--pointcloud", "focal length and baseline", "--calib")
+    assert_one_line_error(run_lsn("infer", *small_pair, "--pointcloud", "--focal", "100",
+                                  "--baseline", "0.1", "--max-depth", "0", *model_args),
+                          "--max-depth")
+    assert_one_line_error(run_lsn("infer", *small_pair, "--principal", "1", "2", *model_args),
+                          "--principal", "--focal")
+    with pytest.raises(SystemExit) as info:              # argparse's choices
+        run_lsn("infer", *small_pair, "--classical", "bm", *model_args)
+    assert info.value.code == 2

@@ -1,0 +1,390 @@
+"""Disparity maps as 3D points in the rectified left camera, and PLY files of them.
+
+The frame is the rectified left camera's own: x right, y down, z forward (along the optical
+axis), metres, origin at its optical centre. A pixel ``(u, v)`` (column, row; pixel centres
+at whole numbers, ``(0, 0)`` the centre of the top-left pixel) with disparity ``D > 0`` px is
+the point
+
+    Z = f B / (D + doffs),   X = (u - cx) Z / f,   Y = (v - cy) Z / f
+
+with ``f`` the focal length (px, the same along both axes, as in a rectified pair), ``B``
+the baseline (m), ``(cx, cy)`` the principal point (px) and ``doffs = cx_right - cx_left``
+(px; 0 for KITTI, Middlebury's offset otherwise). With a calibration
+(:class:`lsn.data.Calibration`) ``f, cx, cy`` are ``P_left[0, 0], P_left[0, 2],
+P_left[1, 2]``. KITTI's ``P2`` also has a 4th column, the left camera's offset from the
+reference camera 0 (``f tx``, ...): it places camera 2 in camera 0's frame, and the left
+camera's own frame used here ignores it (take ``Calibration.velo_to_rect`` and ``P_left``'s
+4th column to go on to camera 0 or the Lidar, as :func:`lsn.data.geometry.disparity_to_points`
+does).
+
+- :func:`disparity_to_camera_points`: a disparity map to ``(N, 3)`` points;
+- :func:`camera_points_to_disparity`: the inverse, points to a z-buffered disparity map;
+- :func:`write_ply` / :func:`read_ply`: binary little-endian PLY files of coloured points
+  with an optional per-point confidence (what ``lsn infer --pointcloud`` writes), readable
+  by MeshLab, CloudCompare, Open3D.
+
+Example:
+    >>> import numpy as np
+    >>> d = np.array([[0.0, 10.0]])
+    >>> disparity_to_camera_points(d, focal=100.0, baseline=0.5, cx=0.0, cy=0.0).tolist()
+    [[0.05, 0.0, 5.0]]
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from lsn.errors import InputError, InputTypeError
+from lsn.files import atomic_write_bytes
+
+__all__ = ["camera_points_to_disparity", "disparity_to_camera_points", "read_ply", "write_ply"]
+
+PathLike = str | os.PathLike
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "<i2",
+              "int16": "<i2", "ushort": "<u2", "uint16": "<u2", "int": "<i4", "int32": "<i4",
+              "uint": "<u4", "uint32": "<u4", "float": "<f4", "float32": "<f4",
+              "double": "<f8", "float64": "<f8"}
+"""PLY's scalar types and their little-endian NumPy dtypes."""
+
+_VERTEX = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
+                    ("red", "u1"), ("green", "u1"), ("blue", "u1")])
+_VERTEX_CONFIDENCE = np.dtype(_VERTEX.descr + [("confidence", "<f4")])
+
+
+# -- checks -------------------------------------------------------------------------------------
+def _array(x: Any, name: str) -> np.ndarray:
+    """A NumPy array of ``x`` (tensors are moved to the CPU), refusing what is no array."""
+    if isinstance(x, torch.Tensor):
+        return x.detach().cpu().numpy()
+    if isinstance(x, (str, bytes)) or x is None:
+        raise InputTypeError(f"{name}: expected an array, got {type(x).__name__}")
+    try:
+        return np.asarray(x)
+    except (TypeError, ValueError) as error:
+        raise InputTypeError(f"{name}: expected an array, got {type(x).__name__} "
+                             f"({error})") from None
+
+
+def _map(x: Any, name: str) -> np.ndarray:
+    """An ``(H, W)`` map (leading size-1 axes dropped) as float64."""
+    array = _array(x, name)
+    while array.ndim > 2 and array.shape[0] == 1:
+        array = array[0]
+    if array.ndim != 2:
+        raise InputError(f"{name}: expected a map of shape (H, W), (1, H, W) or (1, 1, H, W), "
+                         f"got {tuple(_array(x, name).shape)}")
+    if array.dtype == np.bool_ or not (np.issubdtype(array.dtype, np.floating)
+                                       or np.issubdtype(array.dtype, np.integer)):
+        raise InputTypeError(f"{name}: expected numbers, got {array.dtype}")
+    return array.astype(np.float64)
+
+
+def _number(value: Any, name: str, positive: bool = False) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InputTypeError(f"{name}: expected a number, got {value!r}") from None
+    if not np.isfinite(number) or (positive and not number > 0):
+        raise InputError(f"{name}: expected a {'positive' if positive else 'finite'} number, "
+                         f"got {value!r}")
+    return number
+
+
+def _camera(focal: Any, baseline: Any, cx: Any, cy: Any, doffs: Any
+            ) -> tuple[float, float, float, float, float]:
+    return (_number(focal, "focal", True), _number(baseline, "baseline", True),
+            _number(cx, "cx"), _number(cy, "cy"), _number(doffs, "doffs"))
+
+
+# -- geometry -----------------------------------------------------------------------------------
+def disparity_to_camera_points(disparity: Any, focal: float, baseline: float, cx: float,
+                               cy: float, doffs: float = 0.0, mask: Any = None) -> np.ndarray:
+    """Back-project a disparity map into the rectified left camera's frame (see the module).
+
+    Args:
+        disparity: ``(H, W)`` (or ``(1, H, W)``, ``(1, 1, H, W)``) left-view disparity, px,
+            NumPy or torch; 0 (or less) = no value.
+        focal: focal length ``f``, px. baseline: ``B``, m.
+        cx, cy: principal point of the left camera, px.
+        doffs: ``cx_right - cx_left``, px (0 for KITTI).
+        mask: optional ``(H, W)`` bool, True where a point is wanted.
+
+    Returns:
+        ``(N, 3)`` float64 ``X, Y, Z`` in metres, one per pixel where ``mask`` holds (all
+        pixels without one), ``D > 0`` and ``D + doffs > 0``, in row-major pixel order: so
+        ``image[keep]`` (``keep`` that same (H, W) selection) gives their colours.
+
+    Raises:
+        InputError / InputTypeError naming the argument: a map of another layout, a
+        non-positive focal or baseline, a mask of another shape.
+    """
+    d = _map(disparity, "disparity")
+    focal, baseline, cx, cy, doffs = _camera(focal, baseline, cx, cy, doffs)
+    keep = np.isfinite(d) & (d > 0) & (d + doffs > 0)
+    if mask is not None:
+        m = _array(mask, "mask")
+        if m.shape != d.shape:
+            raise InputError(f"mask: expected the disparity's shape {d.shape}, got "
+                             f"{tuple(m.shape)}")
+        if m.dtype != np.bool_:
+            raise InputTypeError(f"mask: expected bool, got {m.dtype}")
+        keep &= m
+    row, col = np.nonzero(keep)
+    z = focal * baseline / (d[row, col] + doffs)
+    x = (col - cx) * z / focal
+    y = (row - cy) * z / focal
+    return np.stack([x, y, z], axis=1)
+
+
+def camera_points_to_disparity(points: Any, focal: float, baseline: float, cx: float,
+                               cy: float, size: tuple[int, int], doffs: float = 0.0
+                               ) -> np.ndarray:
+    """Project points of the rectified left camera's frame into its disparity map: the
+    inverse of :func:`disparity_to_camera_points`.
+
+    A point ``(X, Y, Z)`` with ``Z > 0`` lands on the pixel nearest to
+    ``(u, v) = (f X / Z + cx, f Y / Z + cy)`` with disparity ``D = f B / Z - doffs``; where
+    several land on one pixel the nearest (smallest ``Z``) wins. Points behind the camera,
+    outside the image or with ``D <= 0`` are dropped.
+
+    Args:
+        points: ``(N, 3)`` X, Y, Z metres (NumPy or torch; more columns are refused).
+        focal, baseline, cx, cy, doffs: as for :func:`disparity_to_camera_points`.
+        size: ``(H, W)`` of the map, px.
+
+    Returns:
+        ``(H, W)`` float64 disparity, px, 0 where no point landed.
+    """
+    p = _array(points, "points")
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"points: expected shape (N, 3) (X, Y, Z metres), got "
+                         f"{tuple(p.shape)}")
+    if p.dtype == np.bool_ or not (np.issubdtype(p.dtype, np.floating)
+                                   or np.issubdtype(p.dtype, np.integer)):
+        raise InputTypeError(f"points: expected numbers, got {p.dtype}")
+    focal, baseline, cx, cy, doffs = _camera(focal, baseline, cx, cy, doffs)
+    try:
+        height, width = (int(s) for s in size)
+    except (TypeError, ValueError):
+        raise InputError(f"size: expected (H, W), got {size!r}") from None
+    if height < 1 or width < 1:
+        raise InputError(f"size: expected positive (H, W), got {size!r}")
+    p = p.astype(np.float64)
+    out = np.zeros((height, width), np.float64)
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    front = np.isfinite(p).all(axis=1) & (z > 0)
+    x, y, z = x[front], y[front], z[front]
+    col = np.floor(focal * x / z + cx + 0.5)
+    row = np.floor(focal * y / z + cy + 0.5)
+    value = focal * baseline / z - doffs
+    inside = (col >= 0) & (col < width) & (row >= 0) & (row < height) & (value > 0)
+    flat = (row[inside] * width + col[inside]).astype(np.int64)
+    z, value = z[inside], value[inside]
+    order = np.lexsort((z, flat))  # by pixel, the nearest first
+    flat, value = flat[order], value[order]
+    first = np.ones(len(flat), bool)
+    first[1:] = flat[1:] != flat[:-1]
+    out.reshape(-1)[flat[first]] = value[first]
+    return out
+
+
+# -- PLY ----------------------------------------------------------------------------------------
+def write_ply(path: PathLike, points: Any, colors: Any, confidence: Any = None) -> None:
+    """Write coloured points as a binary little-endian PLY file, atomically.
+
+    The file holds one ``vertex`` element with the properties ``float x, y, z`` and
+    ``uchar red, green, blue``, then ``float confidence`` when it is given, packed in that
+    order (19 or 15 bytes a point)::
+
+        ply
+        format binary_little_endian 1.0
+        comment lsn: rectified left camera frame, x right, y down, z forward, metres
+        element vertex N
+        property float x
+        ...
+        end_header
+
+    Args:
+        path: the file to write (its folder is created).
+        points: ``(N, 3)`` X, Y, Z metres, finite (stored as float32).
+        colors: ``(N, 3)`` RGB, uint8 (or integers in 0..255, or floats in [0, 1], rounded).
+        confidence: optional ``(N,)`` per-point confidence in [0, 1] (stored as float32).
+
+    Raises:
+        InputError / InputTypeError naming the argument: wrong shapes, lengths that differ,
+        non-finite points, colours out of range.
+    """
+    p = _array(points, "points")
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"points: expected shape (N, 3) (X, Y, Z metres), got "
+                         f"{tuple(p.shape)}")
+    if p.dtype == np.bool_ or not (np.issubdtype(p.dtype, np.floating)
+                                   or np.issubdtype(p.dtype, np.integer)):
+        raise InputTypeError(f"points: expected numbers, got {p.dtype}")
+    if not np.isfinite(p).all():
+        raise InputError(f"points: expected finite coordinates, got "
+                         f"{int((~np.isfinite(p)).any(axis=1).sum())} points with nan or inf")
+    count = p.shape[0]
+    c = _array(colors, "colors")
+    if c.shape != (count, 3):
+        raise InputError(f"colors: expected shape ({count}, 3) (RGB of each point), got "
+                         f"{tuple(c.shape)}")
+    if c.dtype != np.uint8:
+        if np.issubdtype(c.dtype, np.integer) and c.dtype != np.bool_:
+            if c.size and (c.min() < 0 or c.max() > 255):
+                raise InputError(f"colors: expected integers in 0..255, got "
+                                 f"[{c.min()}, {c.max()}]")
+            c = c.astype(np.uint8)
+        elif np.issubdtype(c.dtype, np.floating):
+            if c.size and not (np.isfinite(c).all() and c.min() >= 0 and c.max() <= 1):
+                raise InputError("colors: expected uint8, or floats in [0, 1], got values "
+                                 "outside [0, 1] (or nan)")
+            c = np.round(c.astype(np.float64) * 255).astype(np.uint8)
+        else:
+            raise InputTypeError(f"colors: expected uint8, got {c.dtype}")
+    dtype = _VERTEX
+    if confidence is not None:
+        conf = _array(confidence, "confidence")
+        if conf.shape != (count,):
+            raise InputError(f"confidence: expected shape ({count},) (one value a point), "
+                             f"got {tuple(conf.shape)}")
+        if conf.dtype == np.bool_ or not (np.issubdtype(conf.dtype, np.floating)
+                                          or np.issubdtype(conf.dtype, np.integer)):
+            raise InputTypeError(f"confidence: expected numbers, got {conf.dtype}")
+        dtype = _VERTEX_CONFIDENCE
+    rows = np.empty(count, dtype)
+    for i, axis in enumerate("xyz"):
+        rows[axis] = p[:, i]
+    for i, channel in enumerate(("red", "green", "blue")):
+        rows[channel] = c[:, i]
+    if confidence is not None:
+        rows["confidence"] = conf
+    header = ["ply", "format binary_little_endian 1.0",
+              "comment lsn: rectified left camera frame, x right, y down, z forward, metres",
+              f"element vertex {count}"]
+    header += [f"property {'float' if dtype[name].kind == 'f' else 'uchar'} {name}"
+               for name in dtype.names]
+    header.append("end_header")
+    atomic_write_bytes(path, ("\n".join(header) + "\n").encode("ascii") + rows.tobytes())
+
+
+def read_ply(path: PathLike) -> dict[str, np.ndarray]:
+    """Read a binary little-endian PLY point cloud, such as :func:`write_ply` writes.
+
+    The first element must be ``vertex``, with scalar properties ``x, y, z`` (float or
+    double) and ``red, green, blue`` (uchar); an optional ``confidence`` (float or double)
+    is read too, other scalar properties and later elements (faces) are ignored.
+
+    Returns:
+        ``{"points": (N, 3), "colors": (N, 3) uint8}`` plus ``"confidence": (N,)`` when the
+        file has it: the arguments of :func:`write_ply` (``write_ply(p, **read_ply(q))``
+        copies a file). Values keep their stored types (float32 for what :func:`write_ply`
+        writes).
+
+    Raises:
+        FileNotFoundError: no such file.
+        InputError naming the file: not a PLY file, an ASCII or big-endian one, a header
+            without ``end_header``, no vertex element first, a missing or list property,
+            data shorter than the header says (a truncated file).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"file {str(path)!r} does not exist")
+    data = path.read_bytes()
+    where = f"{str(path)!r}"
+    if not (data.startswith(b"ply\n") or data.startswith(b"ply\r\n")):
+        raise InputError(f"{where}: not a PLY file (expected it to start with a 'ply' line, "
+                         f"got {data[:16]!r})")
+    end = data.find(b"end_header")
+    if end < 0:
+        raise InputError(f"{where}: PLY header without 'end_header' (a truncated or damaged "
+                         "file)")
+    body = data.find(b"\n", end)
+    if body < 0:
+        raise InputError(f"{where}: PLY header without a line end after 'end_header'")
+    try:
+        lines = [line.strip() for line in data[:end].decode("ascii").splitlines()]
+    except UnicodeDecodeError:
+        raise InputError(f"{where}: PLY header is not ASCII text") from None
+    fmt = None
+    elements: list[tuple[str, int, list[tuple[str, str]]]] = []
+    for line in lines[1:]:
+        words = line.split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format":
+            fmt = " ".join(words[1:])
+        elif words[0] == "element" and len(words) == 3:
+            try:
+                count = int(words[2])
+            except ValueError:
+                raise InputError(f"{where}: bad PLY element line {line!r}") from None
+            if count < 0:
+                raise InputError(f"{where}: bad PLY element line {line!r}")
+            elements.append((words[1], count, []))
+        elif words[0] == "property" and elements:
+            if len(words) >= 2 and words[1] == "list":
+                elements[-1][2].append((words[-1], "list"))
+            elif len(words) == 3:
+                elements[-1][2].append((words[2], words[1]))
+            else:
+                raise InputError(f"{where}: bad PLY property line {line!r}")
+        else:
+            raise InputError(f"{where}: unexpected PLY header line {line!r}")
+    if fmt is None:
+        raise InputError(f"{where}: PLY header without a 'format' line")
+    if fmt.split()[0] == "ascii":
+        raise InputError(f"{where}: an ASCII PLY file; lsn reads binary little-endian PLY "
+                         "(format binary_little_endian 1.0), as lsn.pointcloud.write_ply "
+                         "writes it")
+    if fmt != "binary_little_endian 1.0":
+        raise InputError(f"{where}: PLY format {fmt!r}; lsn reads 'binary_little_endian 1.0'")
+    if not elements or elements[0][0] != "vertex":
+        raise InputError(f"{where}: expected the PLY file's first element to be 'vertex', got "
+                         f"{[e[0] for e in elements]}")
+    _, count, properties = elements[0]
+    fields = []
+    for name, kind in properties:
+        if kind == "list":
+            raise InputError(f"{where}: vertex property {name!r} is a list; expected scalar "
+                             "vertex properties")
+        if kind not in _PLY_TYPES:
+            raise InputError(f"{where}: vertex property {name!r} has unknown type {kind!r}")
+        fields.append((name, _PLY_TYPES[kind]))
+    names = [f[0] for f in fields]
+    if len(set(names)) != len(names):
+        raise InputError(f"{where}: vertex properties named twice: {names}")
+    expected = {"x": "f", "y": "f", "z": "f", "red": "u1", "green": "u1", "blue": "u1"}
+    kinds = dict(fields)
+    missing = [n for n in expected if n not in kinds]
+    if missing:
+        raise InputError(f"{where}: the vertex element lacks the properties {missing} (has "
+                         f"{names}); expected x, y, z and red, green, blue")
+    for name, want in expected.items():
+        have = np.dtype(kinds[name])
+        if (want == "f" and have.kind != "f") or (want == "u1" and have != np.uint8):
+            raise InputError(f"{where}: vertex property {name!r} is {have}; expected "
+                             f"{'float or double' if want == 'f' else 'uchar'}")
+    if len({np.dtype(kinds[a]) for a in "xyz"}) != 1:
+        raise InputError(f"{where}: vertex properties x, y, z have different types")
+    if "confidence" in kinds and np.dtype(kinds["confidence"]).kind != "f":
+        raise InputError(f"{where}: vertex property 'confidence' is "
+                         f"{np.dtype(kinds['confidence'])}; expected float or double")
+    dtype = np.dtype(fields)
+    start = body + 1
+    if len(data) - start < count * dtype.itemsize:
+        raise InputError(f"{where}: truncated PLY file: expected {count * dtype.itemsize} "
+                         f"bytes of vertex data ({count} vertices of {dtype.itemsize} bytes), "
+                         f"got {len(data) - start}")
+    rows = np.frombuffer(data, dtype, count=count, offset=start)
+    out = {"points": np.stack([rows[a] for a in "xyz"], axis=1),
+           "colors": np.stack([rows[c] for c in ("red", "green", "blue")], axis=1)}
+    if "confidence" in kinds:
+        out["confidence"] = rows["confidence"].copy()
+    return out
