@@ -14,11 +14,16 @@ and averaged over it. So each pixel takes
    and its matching cost no higher than the network's;
 2. else, where the classical disparity is valid, the network's;
 3. where it is not (occlusions, texture-less surfaces): the network's when it has a Lidar to
-   go by, else (``fill_holes=True``, what :func:`lsn.fuse` does without a Lidar) the
-   classical background fill (:func:`lsn.baselines.fill_holes`), which beat the
-   Lidar-less network there (mean bad-3 0.058 against 0.075).
+   go by and is sure of itself (its own confidence c_net, :mod:`lsn.confidence`, at least
+   :data:`MIN_NETWORK_CONFIDENCE`), else the classical background fill
+   (:func:`lsn.baselines.fill_holes`); without a Lidar (``fill_holes=True``, what
+   :func:`lsn.fuse` does then) the fill everywhere there, which beat the Lidar-less
+   network (mean bad-3 0.058 against 0.075).
 
-Tried on the same scenes and left out (mean bad-3 0.047 for this rule): taking every valid
+The confidence gate of step 3 took the mean bad-3 from 0.0468 to 0.0412 (thresholds 0.02 to
+0.3 all gave 0.0407-0.0420; 0.1 is the largest that left the six KITTI scenes no worse,
+0.0479 against 0.0481: above it the fill's errors on the road and the image's left border
+outweigh the network's). Tried before it and left out (mean bad-3 0.047 without the gate): taking every valid
 SGBM pixel (0.050), a Lidar veto (a Lidar point within 2-10 px that agrees with the network
 and not with SGBM keeps the network's value: 0.048-0.050 alone, and it made the rule above
 worse), and confidence thresholds 0.3 and 0.6 (0.053, 0.055).
@@ -42,6 +47,11 @@ MIN_CONFIDENCE = 0.0
 
 WINDOW = 7
 """Side of the neighbourhood of the matching cost, px."""
+
+MIN_NETWORK_CONFIDENCE = 0.1
+"""Least c_net (:mod:`lsn.confidence`: exp(-sigma / 2), sigma the spread of the network's
+distribution, px) at which the network's disparity stands in a classical hole; below it the
+background fill does (a spread above ~4.6 px)."""
 
 NETWORK, CLASSICAL, FILL = 0, 1, 2
 """Values of :attr:`Merged.source`: the network, the classical disparity, its hole fill."""
@@ -113,7 +123,8 @@ def matching_cost(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
 def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
                      left: np.ndarray | None = None, right: np.ndarray | None = None, *,
                      min_confidence: float = MIN_CONFIDENCE, window: int = WINDOW,
-                     fill_holes: bool = False) -> Merged:
+                     fill_holes: bool = False, network_confidence: np.ndarray | None = None,
+                     min_network_confidence: float = MIN_NETWORK_CONFIDENCE) -> Merged:
     """Merge the network's disparity with a classical one (see the module).
 
     Args:
@@ -125,6 +136,10 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
         min_confidence, window: see :data:`MIN_CONFIDENCE`, :data:`WINDOW`.
         fill_holes: where the classical disparity is invalid, take its background fill
             instead of the network's (see the module).
+        network_confidence: (H, W) the network's own confidence c_net in [0, 1]: where the
+            classical disparity is invalid and c_net is below ``min_network_confidence``,
+            the background fill stands in for the network; None: the network everywhere
+            there (unless ``fill_holes``).
 
     Returns:
         A :class:`Merged`.
@@ -152,8 +167,16 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
         take &= matching_cost(*grey, candidate, window) <= matching_cost(*grey, network, window)
     out[take] = disparity[take]
     source[take] = CLASSICAL
-    holes = ~np.asarray(classical.valid, bool)
-    if fill_holes and holes.any() and not holes.all():  # nothing to fill from: the network
-        out[holes] = baselines.fill_holes(np.where(holes, 0.0, disparity))[holes]
+    holes = ~np.asarray(classical.valid, bool)  # the pixels the fill takes:
+    if not fill_holes and network_confidence is None:
+        holes[:] = False                        # none, the network stands in every hole
+    elif not fill_holes:                        # those where the network is unsure
+        c_net = np.asarray(network_confidence, np.float32)
+        if c_net.shape != network.shape:
+            raise InputError(f"network_confidence: expected shape {network.shape} (the "
+                             f"network's), got {c_net.shape}")
+        holes &= c_net < min_network_confidence
+    if holes.any() and classical.valid.any():  # nothing to fill from: the network
+        out[holes] = baselines.fill_holes(np.where(classical.valid, disparity, 0.0))[holes]
         source[holes] = FILL
     return Merged(out, source)

@@ -133,8 +133,9 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
        takes the classical disparities as its hints instead;
     4. the confidence-aware merge (:func:`lsn.confidence_merge.confidence_merge`): SGBM
        where it is valid and explains the images better than the network, the network
-       elsewhere where SGBM is valid; where SGBM is not, the network when there is a Lidar,
-       else SGBM's background fill.
+       elsewhere where SGBM is valid; where SGBM is not, the network when there is a Lidar
+       and the network is sure of itself (:mod:`lsn.confidence`), else SGBM's background
+       fill.
 
     The caller's random state (Python, NumPy, torch, CUDA) is left as it was.
 
@@ -232,7 +233,8 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                 kept = filtered.mask_left[0, 0].cpu().numpy()
     own = own[0, 0].cpu().numpy()
     lidar_np = None if lidars[0] is None else lidars[0][0, 0].cpu().numpy()
-    merged = confidence_merge(own, found, pair[0], pair[1], fill_holes=lidars[0] is None)
+    merged = confidence_merge(own, found, pair[0], pair[1], fill_holes=lidars[0] is None,
+                              network_confidence=own_confidence)
     out = torch.from_numpy(merged.disparity)[None, None]
     disparity = upsample_disparity(out, size)[0, 0].numpy().astype(np.float32)
     if not return_details:

@@ -72,3 +72,21 @@ def test_without_a_lidar_the_holes_take_the_background_fill():
     # nothing valid to fill from: the network stays
     empty = confidence_merge(net, classical(np.zeros((1, 6))), fill_holes=True)
     assert empty.disparity.tolist() == net.tolist() and (empty.source == NETWORK).all()
+
+
+def test_an_unsure_network_gives_its_holes_to_the_background_fill():
+    """With a Lidar (no fill_holes) the network stands in SGBM's holes where it is sure of
+    itself (c_net >= MIN_NETWORK_CONFIDENCE) and the background fill does where it is not."""
+    from lsn.confidence_merge import MIN_NETWORK_CONFIDENCE
+
+    net = np.array([[7.0, 7.0, 7.0, 7.0, 7.0]], np.float32)
+    sg = classical([[3, 0, 0, 9, 0]])  # background fill: min of the two sides
+    sure = np.array([[1.0, MIN_NETWORK_CONFIDENCE, 0.05, 1.0, 0.0]], np.float32)
+    merged = confidence_merge(net, sg, network_confidence=sure)
+    assert merged.source.tolist() == [[CLASSICAL, NETWORK, FILL, CLASSICAL, FILL]]
+    assert merged.disparity.tolist() == [[3.0, 7.0, 3.0, 9.0, 9.0]]
+    # without a confidence, every hole keeps the network (the rule before the gate)
+    assert confidence_merge(net, sg).source.tolist() == [[CLASSICAL, NETWORK, NETWORK,
+                                                          CLASSICAL, NETWORK]]
+    with pytest.raises(ValueError, match=r"network_confidence: expected shape \(1, 5\)"):
+        confidence_merge(net, sg, network_confidence=np.ones((5, 1)))
