@@ -27,7 +27,7 @@ import inspect
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import torch
 
@@ -69,11 +69,13 @@ SMOKE_MODEL = "lidarstereonet-lite"
 PAPER = "Cheng et al., Noise-Aware Unsupervised Deep Lidar-Stereo Fusion, CVPR 2019"
 
 
-def parse(name: str, description: str, argv: Sequence[str] | None = None
+def parse(name: str, description: str, argv: Sequence[str] | None = None, *,
+          extra: Callable[[argparse.ArgumentParser], None] | None = None
           ) -> argparse.Namespace:
     """The options of example ``name`` (see the module), described by the first paragraph of
-    ``description`` (the example's docstring); adds ``scenes`` and ``eval_scale``, the
-    validation scenes a CPU-scale row is judged on and their size."""
+    ``description`` (the example's docstring), and those ``extra(parser)`` adds; adds
+    ``scenes`` and ``eval_scale``, the validation scenes a CPU-scale row is judged on and
+    their size."""
     parser = argparse.ArgumentParser(prog=f"examples/{name}.py",
                                      description=" ".join(description.split("\n\n")[0].split()))
     parser.add_argument("--scale", choices=("cpu", "paper"), default="cpu",
@@ -96,6 +98,8 @@ def parse(name: str, description: str, argv: Sequence[str] | None = None
                         help=f"CPU threads for torch (default: {CPU_THREADS} at CPU scale, "
                         "torch's choice at paper scale)")
     parser.add_argument("--progress", action="store_true", help="progress bars on stderr")
+    if extra is not None:
+        extra(parser)
     args = parser.parse_args(argv)
     if args.scale == "paper" and args.root is None:
         parser.error("--scale paper needs --root (the KITTI folder)")

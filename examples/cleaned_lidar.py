@@ -1,8 +1,12 @@
 """The paper's "Gradually cleaned input Lidar points" figure: what the feedback loop keeps and
 removes of a real scan at two points of training.
 
-    python examples/cleaned_lidar.py                    # CPU scale: about 6 minutes here
+    python examples/cleaned_lidar.py                    # CPU scale: about 15 minutes here
     python examples/cleaned_lidar.py --scale paper --root /data/kitti
+
+Options as the other ablation examples' (``examples/_ablation_cli.py``: ``--out`` is the
+shared runs folder, this example trains in its ``cleaned_lidar/``), plus ``--pictures`` and
+``--first``.
 
 The full model trains as in ``examples/feedback_loop.py`` (:mod:`lsn.ablation`); after
 ``--first`` steps and after ``--steps`` steps its Verify pass cleans the real Velodyne scan
@@ -23,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from _ablation_cli import EXAMPLES, PAPER_EPOCHS, parse
 from lsn.ablation import Row, cpu_scale, paper_scale, row_spec, start_weights
 from lsn.build import build_filter
 from lsn.disparity_range import using_range
@@ -32,6 +37,8 @@ from lsn.inference import right_lidar_from_left, working_range
 from lsn.run_spec import DataSpec
 from lsn.train import Trainer, TrainOptions
 from lsn.viz import save_inspection
+
+NAME = "cleaned_lidar"
 
 FIGURE = ("Gradually cleaned input Lidar points (Fig. 8): the paper shows KITTI VO frames at "
           "its 2nd and 5th epoch, with no counts")
@@ -68,38 +75,36 @@ def verify(net: torch.nn.Module, left: np.ndarray, right: np.ndarray,
     return out.mask_left[0, 0].numpy()
 
 
+def options(parser: argparse.ArgumentParser) -> None:
+    """The options beyond the ablation examples' (:func:`_ablation_cli.parse`)."""
+    parser.add_argument("--pictures", type=Path, default=EXAMPLES / "results",
+                        help="folder of cleaned_lidar_step_N.png (default: examples/results)")
+    parser.add_argument("--first", type=int, default=None,
+                        help="steps of the first picture (default: 40 at CPU scale, the 2nd "
+                        "epoch at paper scale); --steps: of the second (120, the 5th epoch)")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scale", choices=("cpu", "paper"), default="cpu")
-    parser.add_argument("--root", type=Path, default=None, help="KITTI folder (paper scale)")
-    parser.add_argument("--out", type=Path, default=Path("runs/cleaned_lidar"),
-                        help="training folder (resumable)")
-    parser.add_argument("--table", type=Path, default=Path("examples/results/cleaned_lidar.md"))
-    parser.add_argument("--pictures", type=Path, default=Path("examples/results"),
-                        help="folder of cleaned_lidar_step_N.png")
-    parser.add_argument("--first", type=int, default=None, help="steps of the first picture")
-    parser.add_argument("--steps", type=int, default=None, help="steps of the second")
-    parser.add_argument("--smoke", action="store_true", help="2 + 2 steps (for the tests)")
-    args = parser.parse_args(argv)
+    args = parse(NAME, __doc__, argv, extra=options)
     if args.scale == "paper":
-        if args.root is None:
-            parser.error("--scale paper needs --root (the KITTI folder)")
-        scale = paper_scale(args.root, epochs=5)
-        per_epoch = scale.train["steps"] // 5
-        first, steps = 2 * per_epoch, 5 * per_epoch  # the paper's 2nd and 5th epoch
+        scale = paper_scale(args.root, epochs=PAPER_EPOCHS)
+        per_epoch = scale.train["steps"] // PAPER_EPOCHS
+        first, steps = 2 * per_epoch, PAPER_EPOCHS * per_epoch  # the paper's 2nd and 5th epoch
     else:
-        scale = cpu_scale()
+        scale = cpu_scale(shared=args.root)
         first, steps = 40, 120
     if args.smoke:
         first, steps = 1, 2
     first = args.first if args.first is not None else first
     steps = args.steps if args.steps is not None else steps
     if not 0 < first < steps:
-        parser.error(f"--first, --steps: expected 0 < first < steps, got {first} and {steps}")
+        raise SystemExit(f"examples/{NAME}.py: error: --first, --steps: expected 0 < first < "
+                         f"steps, got {first} and {steps}")
+    run = args.out / NAME  # the full model's own run: it trains past the rows' steps
     spec = row_spec(Row("Full model"), scale)
-    trainer = Trainer(spec, DataSpec(**scale.data).build(train=True), args.out,
+    trainer = Trainer(spec, DataSpec(**scale.data).build(train=True), run,
                       options=TrainOptions(**{**scale.train, "steps": steps}),
-                      init=start_weights(spec, scale), progress=False)
+                      init=start_weights(spec, scale), progress=args.progress)
     name, left, right, lidar = frame(args.scale, args.root)
     points = int((lidar > 0).sum())
     lines = [f"{FIGURE}. Ours: {name}, {points} Lidar points, cleaned by the Verify pass of "

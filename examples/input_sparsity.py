@@ -4,6 +4,8 @@ lines, the scan thinned vertically and horizontally.
     python examples/input_sparsity.py                   # CPU scale (the full model's row)
     python examples/input_sparsity.py --scale paper --root /data/kitti
 
+Options as the other ablation examples' (``examples/_ablation_cli.py``), plus ``--plot``.
+
 The network is the full model of ``examples/feedback_loop.py`` (:mod:`lsn.ablation`, the
 same training folder: it trains once for both). For ``n`` lines it sees ``n`` of the 64
 beams, evenly spread (:func:`lsn.data.geometry.reduce_lines`'s choice), and one point in
@@ -25,36 +27,30 @@ import argparse
 import sys
 from pathlib import Path
 
-from lsn.ablation import LABELS, METRICS, Row, cpu_scale, paper_scale, train_row
+from _ablation_cli import EXAMPLES, parse, scale_from
+from lsn.ablation import LABELS, METRICS, Row, train_row
 from lsn.files import atomic_write_bytes
 from lsn.io import write_image
 from lsn.viz import line_plot
+
+NAME = "input_sparsity"
 
 LINES = (0, 1, 2, 4, 8, 16, 32, 64)
 """The Lidar densities of the figure, in beams of the 64."""
 
 
+def options(parser: argparse.ArgumentParser) -> None:
+    """The options beyond the ablation examples' (:func:`_ablation_cli.parse`)."""
+    parser.add_argument("--plot", type=Path, default=EXAMPLES / "results" / f"{NAME}.png",
+                        help=f"the PNG plot (default: examples/results/{NAME}.png)")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scale", choices=("cpu", "paper"), default="cpu")
-    parser.add_argument("--root", type=Path, default=None, help="KITTI folder (paper scale)")
-    parser.add_argument("--out", type=Path, default=Path("runs/ablations"),
-                        help="training folder, shared with the other ablation examples")
-    parser.add_argument("--table", type=Path, default=Path("examples/results/input_sparsity.md"))
-    parser.add_argument("--plot", type=Path, default=Path("examples/results/input_sparsity.png"))
-    parser.add_argument("--steps", type=int, default=None, help="training steps of the row")
-    parser.add_argument("--smoke", action="store_true", help="a quick run (for the tests)")
-    args = parser.parse_args(argv)
+    args = parse(NAME, __doc__, argv, extra=options)
     lines_judged = (0, 8, 64) if args.smoke else LINES
-    if args.scale == "paper":
-        if args.root is None:
-            parser.error("--scale paper needs --root (the KITTI folder)")
-        scale = paper_scale(args.root, frames=1 if args.smoke else None)
-    else:
-        scale = cpu_scale(scenes=("middlebury2001/venus",), eval_scale=0.25) if args.smoke \
-            else cpu_scale()
-    steps = 2 if args.smoke else args.steps
-    net = train_row(Row("Full model"), scale, args.out, steps=steps)
+    scale = scale_from(args)
+    steps = scale.train["steps"]
+    net = train_row(Row("Full model"), scale, args.out, progress=args.progress)
     results = {n: scale.evaluate(net, Row(f"{n} lines", lidar_lines=n)) for n in lines_judged}
     head = ["Lidar lines"] + [LABELS[m] for m in METRICS]
     rows = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
@@ -66,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([
         "Input sparsity (Fig. 6): the paper gives no numbers, only the plot and \"performs "
         "equally well when using 8 or more lines\".", "", *rows, "",
-        f"The network: the full model, {scale.training}, {steps or scale.train['steps']} steps; "
+        f"The network: the full model, {scale.training}, {steps} steps; "
         f"{scale.judging} (here with the lines of each row).",
         "", f"The paper's trend (8 to 64 lines equally good) {'held' if flat else 'did not hold'}"
         f" at this scale (bad-3 from {min(dense):.4f} to {max(dense):.4f}); the Lidar "

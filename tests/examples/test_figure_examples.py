@@ -21,11 +21,13 @@ pytestmark = [pytest.mark.slow, needs_shared_data("middlebury2014_unlabeled", "k
 def run(name: str, table: Path, capsys, *options: str) -> list[str]:
     """Run ``examples/NAME.py --smoke --table TABLE *options`` in-process; its table's lines,
     after checking that it printed exactly the table."""
-    spec = importlib.util.spec_from_file_location(f"figure_example_{name}", EXAMPLES /
-                                                  f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    assert module.main(["--smoke", "--table", str(table), *options]) == 0
+    with pytest.MonkeyPatch.context() as patch:
+        patch.syspath_prepend(str(EXAMPLES))  # the scripts import _ablation_cli beside them
+        spec = importlib.util.spec_from_file_location(f"figure_example_{name}", EXAMPLES /
+                                                      f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        assert module.main(["--smoke", "--table", str(table), *options]) == 0
     text = table.read_text()
     assert capsys.readouterr().out == text
     return text.splitlines()
