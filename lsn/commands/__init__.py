@@ -12,7 +12,7 @@ import argparse
 
 from lsn.errors import LsnError
 
-COMMANDS = ("demo", "train", "infer", "eval", "list", "spec")
+COMMANDS = ("demo", "train", "infer", "eval", "export", "list", "spec")
 """Module names under ``lsn.commands``."""
 
 

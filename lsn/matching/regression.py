@@ -17,7 +17,7 @@ values are those of the materialised computation.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import torch
 import torch.nn.functional as F
@@ -43,17 +43,9 @@ class _BandedSoftArgmin(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: Any, z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor) -> Tensor:
-        b, _, w, d = z.shape
-        values = torch.arange(d, device=z.device, dtype=z.dtype)
         lam = lam.to(z.dtype)
-        out = z.new_empty(b, i0.numel(), w)
-        step = max(1, BAND_ELEMENTS // (b * w * d))
-        for r in range(0, i0.numel(), step):
-            rows = slice(r, r + step)
-            p = _band_softmax(z, i0[rows], i1[rows], lam[rows])
-            out[:, rows] = p @ values
         ctx.save_for_backward(z, i0, i1, lam)
-        return out
+        return _in_bands(z, i0, i1, lam, _mean)
 
     @staticmethod
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, None, None, None]:
@@ -80,16 +72,44 @@ def _band_softmax(z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor) -> Tensor:
     return torch.softmax(logits, dim=-1)
 
 
-def _soft_argmin_plain(z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor) -> Tensor:
-    """:class:`_BandedSoftArgmin`'s forward in plain tensor ops, for ``torch.jit.trace`` and
-    the exporters (an autograd.Function traces to an unserialisable Python call): the
-    same bands and operations, hence the same values; autograd would store every band."""
+def _mean(p: Tensor, values: Tensor) -> Tensor:
+    """The soft-argmin: E[k] of the distributions ``p`` (..., D) over ``values`` (D,)."""
+    return p @ values
+
+
+def _std(p: Tensor, values: Tensor) -> Tensor:
+    """The spread: sqrt(E[k^2] - E[k]^2), clamped against rounding below zero."""
+    return (p @ values.square() - (p @ values).square()).clamp_(min=0).sqrt_()
+
+
+def _in_bands(z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor,
+              statistic: Callable[[Tensor, Tensor], Tensor]) -> Tensor:
+    """``statistic(p, k)`` of the distribution at every output row, (B, H, W), in bands of
+    rows of :data:`BAND_ELEMENTS` values: the rows are interpolated from the 1/4-height
+    volume ``z`` (B, h, W, D), softmaxed over D and reduced band by band, joined with
+    ``torch.cat`` (plain tensor ops, so that ``torch.jit.trace`` and the exporters can
+    follow them where the autograd Function would trace to an unserialisable Python call)."""
     b, _, w, d = z.shape
     values = torch.arange(d, device=z.device, dtype=z.dtype)
     lam = lam.to(z.dtype)
     step = max(1, BAND_ELEMENTS // (b * w * d))
-    return torch.cat([_band_softmax(z, i0[r:r + step], i1[r:r + step], lam[r:r + step]) @ values
+    return torch.cat([statistic(_band_softmax(z, i0[r:r + step], i1[r:r + step],
+                                              lam[r:r + step]), values)
                       for r in range(0, i0.numel(), step)], dim=1)
+
+
+def _width_interpolated(cost: Tensor, size: tuple[int, int], max_disparity: int
+                        ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The scores (B, 1, h, w, D') interpolated along width and disparity, (B, h, W, D), in
+    float32 (float64 kept), and the rows and weights of the height interpolation."""
+    check_shape(cost, "cost", "B, C, h, w, D", channels=1)
+    b, _, h, w, planes = cost.shape
+    height, width = size
+    if cost.dtype != torch.float64:
+        cost = cost.float()
+    z = F.interpolate(cost.reshape(b * h, 1, w, planes), (width, max_disparity),
+                      mode="bilinear", align_corners=True).view(b, h, width, max_disparity)
+    return (z, *_rows(height, h, cost.device))
 
 
 def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int) -> Tensor:
@@ -115,16 +135,10 @@ def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int
         >>> disparity_regression(cost, (8, 8), 16)[0, 0, 0, 0]
         tensor(15.)
     """
-    check_shape(cost, "cost", "B, C, h, w, D", channels=1)
-    b, _, h, w, planes = cost.shape
-    height, width = size
-    if cost.dtype != torch.float64:
-        cost = cost.float()
-    z = F.interpolate(cost.reshape(b * h, 1, w, planes), (width, max_disparity),
-                      mode="bilinear", align_corners=True).view(b, h, width, max_disparity)
-    i0, i1, lam = _rows(height, h, cost.device)
-    if torch.jit.is_tracing() or torch.compiler.is_exporting() or torch.onnx.is_in_onnx_export():
-        return _soft_argmin_plain(z, i0, i1, lam).unsqueeze(1)
+    z, i0, i1, lam = _width_interpolated(cost, size, max_disparity)
+    if (torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()  # is_exporting: torch 2.6+
+            or getattr(torch.compiler, "is_exporting", lambda: False)()):
+        return _in_bands(z, i0, i1, lam, _mean).unsqueeze(1)
     return _BandedSoftArgmin.apply(z, i0, i1, lam).unsqueeze(1)
 
 
@@ -161,23 +175,5 @@ def disparity_spread(cost: Tensor, size: tuple[int, int], max_disparity: int) ->
         >>> float(disparity_spread(cost, (8, 8), 16).max()) < 1e-6
         True
     """
-    check_shape(cost, "cost", "B, C, h, w, D", channels=1)
-    b, _, h, w, planes = cost.shape
-    height, width = size
     with torch.no_grad():
-        if cost.dtype != torch.float64:
-            cost = cost.float()
-        z = F.interpolate(cost.reshape(b * h, 1, w, planes), (width, max_disparity),
-                          mode="bilinear", align_corners=True).view(b, h, width, max_disparity)
-        i0, i1, lam = _rows(height, h, cost.device)
-        lam = lam.to(z.dtype)
-        values = torch.arange(max_disparity, device=z.device, dtype=z.dtype)
-        out = z.new_empty(b, height, width)
-        step = max(1, BAND_ELEMENTS // (b * width * max_disparity))
-        for r in range(0, height, step):
-            rows = slice(r, r + step)
-            p = _band_softmax(z, i0[rows], i1[rows], lam[rows])
-            mean = p @ values
-            # E[(k - mean)^2] = E[k^2] - mean^2, clamped against rounding below zero
-            out[:, rows] = (p @ values.square() - mean.square()).clamp_(min=0).sqrt_()
-    return out.unsqueeze(1)
+        return _in_bands(*_width_interpolated(cost, size, max_disparity), _std).unsqueeze(1)
