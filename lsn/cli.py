@@ -1,4 +1,4 @@
-"""The ``lsn`` command: ``lsn demo | train | infer | eval | list | spec``.
+"""The ``lsn`` command: ``lsn demo | train | infer | eval | export | list | spec``.
 
 Each subcommand lives in its own module under :mod:`lsn.commands`. A mistake in the input
 (any :class:`lsn.errors.LsnError`) or a file-system error exits with code 2 and one line that

@@ -68,6 +68,7 @@ from lsn.disparity_range import using_range
 from lsn.errors import InputError, InputTypeError
 from lsn.files import atomic_write_bytes
 from lsn.filters import FeedbackFilter, RobustOnly
+from lsn.filters.feedback import agrees
 
 __all__ = ["FORMATS", "INPUT_NAMES", "OUTPUT_NAME", "ExportReport", "InferenceGraph",
            "check_format", "check_max_disparity", "export_model", "parse_size", "random_inputs"]
@@ -120,8 +121,7 @@ class InferenceGraph(nn.Module):
         keep = lidar > 0
         f = self.lidar_filter
         if isinstance(f, FeedbackFilter):  # |D^v - D^s| <= max(px, rel * D^s)
-            bound = torch.clamp(f.threshold_rel * lidar, min=f.threshold_px)
-            keep = keep & ((verify - lidar).abs() <= bound)
+            keep = keep & agrees(verify, lidar, f.threshold_px, f.threshold_rel)
         return keep
 
     def forward(self, left: Tensor, right: Tensor, lidar_left: Tensor,

@@ -61,15 +61,18 @@ def feedback_filter(
         raise InputError("verify_right: expected a right Verify disparity exactly when "
                          f"lidar_right is given, got verify_right={_given(verify_right)}, "
                          f"lidar_right={_given(lidar_right)}")
-    keep = {"left": _agrees(verify_left, lidar_left, threshold_px, threshold_rel), "right": None}
+    keep = {"left": agrees(verify_left, lidar_left, threshold_px, threshold_rel), "right": None}
     if lidar_right is not None:
         check_disparity_layout(verify_right, "verify_right")
         check_same_size([("lidar_right", lidar_right), ("verify_right", verify_right)])
-        keep["right"] = _agrees(verify_right, lidar_right, threshold_px, threshold_rel)
+        keep["right"] = agrees(verify_right, lidar_right, threshold_px, threshold_rel)
     return apply_masks({"left": lidar_left, "right": lidar_right}, keep)
 
 
-def _agrees(verify: Tensor, lidar: Tensor, px: float, rel: float) -> Tensor:
+def agrees(verify: Tensor, lidar: Tensor, px: float, rel: float) -> Tensor:
+    """Where the Verify disparity ``verify`` agrees with the Lidar ``lidar`` (both px, the
+    same shape): ``|D^v - D^s| <= max(px, rel * D^s)``, bool (no check of which pixels hold
+    a point)."""
     error = (verify.detach() - lidar).abs()
     return error <= torch.clamp(rel * lidar, min=px)
 
