@@ -92,9 +92,9 @@ def test_fusion_beats_lidar_interpolation_on_bad3(bad3):
 
 @pytest.mark.xfail(strict=True, reason=(
     "on the real pair at half size (lsn demo --fast --steps 0, seed 0) fusion (lsn.fuse) has "
-    "bad-3 0.068 against 0.064 for stereo only (lsn): the Lidar does not help. At full size "
-    "(the README's run, seed 0) fusion wins by 0.0005 (0.0643 vs 0.0648), with the Lidar "
-    "drawn with seeds 1 and 2 it loses (0.0675 and 0.0672 vs 0.0648)"))
+    "bad-3 0.0659 against 0.0638 for stereo only (lsn): the Lidar does not help there. At "
+    "full size (the README's run) fusion wins with the Lidar drawn with seeds 0, 1 and 2 "
+    "(0.0621, 0.0643, 0.0645 against 0.0648), by little but for seed 0"))
 def test_fusion_beats_stereo_only_on_bad3(bad3):
     """The Lidar helps: fusing it beats the same pipeline without it."""
     assert bad3[FUSION] < bad3[STEREO], bad3
