@@ -71,7 +71,7 @@ def test_a_missing_checkpoint_is_named(run_lsn, tmp_path):
 def test_onnx_without_its_packages(run_lsn, tiny, monkeypatch):
     import lsn.export
 
-    monkeypatch.setattr(lsn.export, "ONNX_PACKAGES", ("onnx", "lsn_not_installed"))
+    monkeypatch.setattr(lsn.export, "ONNX_PACKAGES", ("lsn_not_installed",))
     assert_one_line_error(run_lsn("export", tiny["checkpoint"], "--format", "onnx", "--size",
                                   "32x64"), "--format: 'onnx' needs the package "
                           "lsn_not_installed", "pip install lsn[onnx]")
