@@ -11,22 +11,23 @@ made zero-mean in a ``window x window`` neighbourhood (robust to an exposure dif
 and averaged over it. So each pixel takes
 
 1. the classical disparity where it is valid, its confidence at least ``min_confidence``
-   and its matching cost no higher than the network's;
+   and its matching cost no higher than the network's, or the network is unsure of itself
+   (its own confidence c_net, :mod:`lsn.confidence`, below :data:`MIN_NETWORK_CONFIDENCE`);
 2. else, where the classical disparity is valid, the network's;
 3. where it is not (occlusions, texture-less surfaces): the network's when it has a Lidar to
-   go by and is sure of itself (its own confidence c_net, :mod:`lsn.confidence`, at least
-   :data:`MIN_NETWORK_CONFIDENCE`), else the classical background fill
-   (:func:`lsn.baselines.fill_holes`); without a Lidar (``fill_holes=True``, what
-   :func:`lsn.fuse` does then) the fill everywhere there, which beat the Lidar-less
-   network (mean bad-3 0.058 against 0.075).
+   go by and is sure of itself (c_net at least :data:`MIN_NETWORK_CONFIDENCE`), else the
+   classical background fill (:func:`lsn.baselines.fill_holes`); without a Lidar
+   (``fill_holes=True``, what :func:`lsn.fuse` does then) the fill everywhere there, which
+   beat the Lidar-less network (mean bad-3 0.058 against 0.075).
 
 The confidence gate of step 3 took the mean bad-3 from 0.0468 to 0.0412 (thresholds 0.02 to
 0.3 all gave 0.0407-0.0420; 0.1 is the largest that left the six KITTI scenes no worse,
 0.0479 against 0.0481: above it the fill's errors on the road and the image's left border
-outweigh the network's). Tried before it and left out (mean bad-3 0.047 without the gate): taking every valid
-SGBM pixel (0.050), a Lidar veto (a Lidar point within 2-10 px that agrees with the network
-and not with SGBM keeps the network's value: 0.048-0.050 alone, and it made the rule above
-worse), and confidence thresholds 0.3 and 0.6 (0.053, 0.055).
+outweigh the network's), the same gate in step 1 from 0.0412 to 0.0408 (KITTI 0.0476). Tried
+before it and left out (mean bad-3 0.047 without the gate): taking every valid SGBM pixel
+(0.050), a Lidar veto (a Lidar point within 2-10 px that agrees with the network and not
+with SGBM keeps the network's value: 0.048-0.050 alone, and it made the rule above worse),
+and confidence thresholds 0.3 and 0.6 (0.053, 0.055).
 
 Every array is (H, W), disparities in px of that size.
 """
@@ -136,10 +137,10 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
         min_confidence, window: see :data:`MIN_CONFIDENCE`, :data:`WINDOW`.
         fill_holes: where the classical disparity is invalid, take its background fill
             instead of the network's (see the module).
-        network_confidence: (H, W) the network's own confidence c_net in [0, 1]: where the
-            classical disparity is invalid and c_net is below ``min_network_confidence``,
-            the background fill stands in for the network; None: the network everywhere
-            there (unless ``fill_holes``).
+        network_confidence: (H, W) the network's own confidence c_net in [0, 1]: where it
+            is below ``min_network_confidence`` the classical disparity (where valid) or its
+            background fill (where not) stands in for the network; None: the network is
+            trusted everywhere.
 
     Returns:
         A :class:`Merged`.
@@ -158,25 +159,26 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
     if classical is None:
         return Merged(out, source)
     disparity = _check(classical.disparity, "classical.disparity", network.shape)
-    take = np.asarray(classical.valid, bool) & (classical.confidence >= min_confidence)
+    valid = np.asarray(classical.valid, bool)
+    unsure = np.zeros(network.shape, bool)  # where the network's own confidence is too low
+    if network_confidence is not None:
+        c_net = np.asarray(network_confidence, np.float32)
+        if c_net.shape != network.shape:
+            raise InputError(f"network_confidence: expected shape {network.shape} (the "
+                             f"network's), got {c_net.shape}")
+        unsure = c_net < min_network_confidence
+    take = valid & (classical.confidence >= min_confidence)
     if (left is None) != (right is None):
         raise InputError("left, right: expected both images or neither")
     if left is not None:
         grey = [_grey(x, n, network.shape) for x, n in ((left, "left"), (right, "right"))]
         candidate = np.where(take, disparity, network)
-        take &= matching_cost(*grey, candidate, window) <= matching_cost(*grey, network, window)
+        better = matching_cost(*grey, candidate, window) <= matching_cost(*grey, network, window)
+        take &= better | unsure
     out[take] = disparity[take]
     source[take] = CLASSICAL
-    holes = ~np.asarray(classical.valid, bool)  # the pixels the fill takes:
-    if not fill_holes and network_confidence is None:
-        holes[:] = False                        # none, the network stands in every hole
-    elif not fill_holes:                        # those where the network is unsure
-        c_net = np.asarray(network_confidence, np.float32)
-        if c_net.shape != network.shape:
-            raise InputError(f"network_confidence: expected shape {network.shape} (the "
-                             f"network's), got {c_net.shape}")
-        holes &= c_net < min_network_confidence
-    if holes.any() and classical.valid.any():  # nothing to fill from: the network
-        out[holes] = baselines.fill_holes(np.where(classical.valid, disparity, 0.0))[holes]
+    holes = ~valid & (unsure | fill_holes)  # without a Lidar every hole takes the fill
+    if holes.any() and valid.any():  # nothing to fill from: the network
+        out[holes] = baselines.fill_holes(np.where(valid, disparity, 0.0))[holes]
         source[holes] = FILL
     return Merged(out, source)

@@ -90,3 +90,20 @@ def test_an_unsure_network_gives_its_holes_to_the_background_fill():
                                                           CLASSICAL, NETWORK]]
     with pytest.raises(ValueError, match=r"network_confidence: expected shape \(1, 5\)"):
         confidence_merge(net, sg, network_confidence=np.ones((5, 1)))
+
+
+def test_where_the_network_is_unsure_a_valid_classical_pixel_wins_even_at_a_higher_cost():
+    """The images prefer the network's 6 px (the truth) to SGBM's 9 px everywhere; where the
+    network's own confidence is below MIN_NETWORK_CONFIDENCE, SGBM's value is taken anyway."""
+    from lsn.confidence_merge import MIN_NETWORK_CONFIDENCE
+
+    left, right, truth = shifted_pair(6, height=40, width=80)
+    net = np.full(truth.shape, 6.0, np.float32)
+    sg = classical(np.full(truth.shape, 9.0, np.float32))
+    sure = np.ones(truth.shape, np.float32)
+    sure[:, 40:] = MIN_NETWORK_CONFIDENCE / 2
+    merged = confidence_merge(net, sg, left, right, network_confidence=sure)
+    inner = (slice(5, -5), slice(12, 35)), (slice(5, -5), slice(45, 75))
+    assert (merged.source[inner[0]] == NETWORK).all()
+    assert (merged.source[:, 40:] == CLASSICAL).all()
+    assert np.allclose(merged.disparity[:, 40:], 9.0)
