@@ -34,28 +34,16 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import torch
-import torch.nn.functional as F
 
+import bench_model  # beside this script: the inputs it times the network on
 import lsn
 from lsn.export import INPUT_NAMES, OUTPUT_NAME, InferenceGraph, export_model, parse_size
-from lsn.inference import right_lidar_from_left
 
 
 def inputs(height: int, width: int, seed: int = 0) -> tuple[torch.Tensor, ...]:
-    """(left, right, lidar_left, lidar_right): the motorcycle pair at (height, width), Lidar
-    on 5% of the pixels with ground truth, px at that size."""
-    from skimage.data import stereo_motorcycle
-
-    left, right, disp = stereo_motorcycle()
-    to = lambda a: torch.from_numpy(a).permute(2, 0, 1)[None].float() / 255  # noqa: E731
-    left, right = (F.interpolate(to(x), (height, width), mode="bilinear", align_corners=False)
-                   .clamp(0, 1) for x in (left, right))
-    disp = torch.from_numpy(disp)[None, None].float()
-    disp = torch.where(torch.isfinite(disp), disp, torch.zeros_like(disp))
-    disp = F.interpolate(disp, (height, width), mode="nearest") * (width / disp.shape[-1])
-    g = torch.Generator().manual_seed(seed)
-    lidar = disp * (torch.rand(disp.shape, generator=g) < 0.05)
-    return left, right, lidar, right_lidar_from_left(lidar)
+    """(left, right, lidar_left, lidar_right): the motorcycle pair at (height, width) with a
+    Lidar on 5% of its pixels, as ``bench_model.py`` times the network on."""
+    return bench_model.inputs(height, width, seed)[:4]
 
 
 def timed(call: Callable[[], torch.Tensor], warmup: int,

@@ -47,6 +47,8 @@ def inputs(height: int, width: int, seed: int = 0) -> tuple[Tensor, ...]:
     """(left, right, lidar_left, lidar_right, target): the motorcycle pair at (height, width)."""
     from skimage.data import stereo_motorcycle
 
+    from lsn.inference import right_lidar_from_left
+
     left, right, disp = stereo_motorcycle()
     to = lambda a: torch.from_numpy(a).permute(2, 0, 1)[None].float() / 255  # noqa: E731
     left, right = (F.interpolate(to(x), (height, width), mode="bilinear", align_corners=False)
@@ -56,13 +58,8 @@ def inputs(height: int, width: int, seed: int = 0) -> tuple[Tensor, ...]:
     disp = F.interpolate(disp, (height, width), mode="nearest") * (width / 741)
     g = torch.Generator().manual_seed(seed)
     lidar = disp * (torch.rand(disp.shape, generator=g) < 0.05)
-    # the right view's Lidar: the same points, moved by their disparity
-    lidar_r = torch.zeros_like(lidar)
-    ys, xs = torch.nonzero(lidar[0, 0], as_tuple=True)
-    xr = (xs - lidar[0, 0, ys, xs].round().long())
-    keep = xr >= 0
-    lidar_r[0, 0, ys[keep], xr[keep]] = lidar[0, 0, ys[keep], xs[keep]]
-    return left, right, lidar, lidar_r, disp.clamp(max=191)
+    # the right view's Lidar: the same points, moved by their disparity (z-buffered)
+    return left, right, lidar, right_lidar_from_left(lidar), disp.clamp(max=191)
 
 
 def calibrated_weights(preset: str, path: Path) -> None:

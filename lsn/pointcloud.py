@@ -71,6 +71,18 @@ def _array(x: Any, name: str) -> np.ndarray:
                              f"({error})") from None
 
 
+def _points(x: Any) -> np.ndarray:
+    """``points`` as an ``(N, 3)`` array of numbers (X, Y, Z metres; not checked finite)."""
+    p = _array(x, "points")
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"points: expected shape (N, 3) (X, Y, Z metres), got "
+                         f"{tuple(p.shape)}")
+    if p.dtype == np.bool_ or not (np.issubdtype(p.dtype, np.floating)
+                                   or np.issubdtype(p.dtype, np.integer)):
+        raise InputTypeError(f"points: expected numbers, got {p.dtype}")
+    return p
+
+
 def _map(x: Any, name: str) -> np.ndarray:
     """An ``(H, W)`` map (leading size-1 axes dropped) as float64."""
     array = _array(x, name)
@@ -161,13 +173,7 @@ def camera_points_to_disparity(points: Any, focal: float, baseline: float, cx: f
     Returns:
         ``(H, W)`` float64 disparity, px, 0 where no point landed.
     """
-    p = _array(points, "points")
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise InputError(f"points: expected shape (N, 3) (X, Y, Z metres), got "
-                         f"{tuple(p.shape)}")
-    if p.dtype == np.bool_ or not (np.issubdtype(p.dtype, np.floating)
-                                   or np.issubdtype(p.dtype, np.integer)):
-        raise InputTypeError(f"points: expected numbers, got {p.dtype}")
+    p = _points(points)
     focal, baseline, cx, cy, doffs = _camera(focal, baseline, cx, cy, doffs)
     try:
         height, width = (int(s) for s in size)
@@ -220,13 +226,7 @@ def write_ply(path: PathLike, points: Any, colors: Any, confidence: Any = None) 
         InputError / InputTypeError naming the argument: wrong shapes, lengths that differ,
         non-finite points, colours out of range.
     """
-    p = _array(points, "points")
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise InputError(f"points: expected shape (N, 3) (X, Y, Z metres), got "
-                         f"{tuple(p.shape)}")
-    if p.dtype == np.bool_ or not (np.issubdtype(p.dtype, np.floating)
-                                   or np.issubdtype(p.dtype, np.integer)):
-        raise InputTypeError(f"points: expected numbers, got {p.dtype}")
+    p = _points(points)
     if not np.isfinite(p).all():
         raise InputError(f"points: expected finite coordinates, got "
                          f"{int((~np.isfinite(p)).any(axis=1).sum())} points with nan or inf")
