@@ -177,3 +177,19 @@ def test_bad_scans_name_the_argument(pair, kwargs, error, message):
     kwargs = {"calibration": calib, **kwargs}
     with pytest.raises(error, match=message):
         lsn.fuse(left, right, **kwargs, **KW)
+
+
+def test_clean_lidar_and_bf16_reach_the_network(pair):
+    """fuse's network row is lsn.predict's with the same options."""
+    left, right, lidar = pair
+    torch.manual_seed(0)
+    net = lsn.create_model(TINY)
+    noisy = lidar.copy()
+    noisy[::10, ::6] = 14.0  # points far off the pair's 4 px
+    for options in (dict(clean_lidar=True), dict(clean_lidar=False), dict(bf16=True)):
+        got = lsn.fuse(left, right, noisy, model=net, classical=None, progress=False,
+                       return_details=True, **options).network
+        want = lsn.predict(net, left, right, noisy, **options)[0, 0].numpy()
+        assert np.array_equal(got, want), options
+    plain = lsn.predict(net, left, right, noisy, clean_lidar=False)
+    assert not torch.equal(plain, lsn.predict(net, left, right, noisy, clean_lidar=True))
