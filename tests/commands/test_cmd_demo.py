@@ -92,9 +92,9 @@ def test_fusion_beats_lidar_interpolation_on_bad3(bad3):
 
 @pytest.mark.xfail(strict=True, reason=(
     "on the real pair at half size (lsn demo --fast --steps 0, seed 0) fusion (lsn.fuse) has "
-    "bad-3 0.0659 against 0.0638 for stereo only (lsn): the Lidar does not help there. At "
+    "bad-3 0.0657 against 0.0636 for stereo only (lsn): the Lidar does not help there. At "
     "full size (the README's run) fusion wins with the Lidar drawn with seeds 0, 1 and 2 "
-    "(0.0621, 0.0643, 0.0645 against 0.0648), by little but for seed 0"))
+    "(0.0613, 0.0635, 0.0638 against 0.0647)"))
 def test_fusion_beats_stereo_only_on_bad3(bad3):
     """The Lidar helps: fusing it beats the same pipeline without it."""
     assert bad3[FUSION] < bad3[STEREO], bad3
