@@ -163,6 +163,10 @@ class KittiRaw(_PointDataset):
         for drive in _raw_drive_folders(root):
             if drives is not None and not _drive_matches(drive.name, drives):
                 continue
+            if not (drive.parent / "calib_velo_to_cam.txt").is_file():
+                raise FileNotFoundError(
+                    f"KittiRaw: {str(drive.parent / 'calib_velo_to_cam.txt')!r} does not exist; "
+                    f"the drive {drive.name}'s Velodyne scans cannot be projected without it")
             calibration = read_kitti_raw_calibration(drive.parent, cameras=self.cameras)
             for left in _sorted_files(drive / f"image_{left_cam:02d}" / "data", "*.png"):
                 right = drive / f"image_{right_cam:02d}" / "data" / left.name
@@ -502,7 +506,8 @@ class Kitti141(_PointDataset):
             files = {"left": stereo / "image_2" / f"{name}.png",
                      "right": stereo / "image_3" / f"{name}.png",
                      "velodyne": date_dir / drive / "velodyne_points" / "data" / f"{frame}.bin",
-                     "calibration": date_dir / "calib_cam_to_cam.txt"}
+                     "calibration": date_dir / "calib_cam_to_cam.txt",
+                     "Lidar calibration": date_dir / "calib_velo_to_cam.txt"}
             missing = [str(p) for p in files.values() if not p.is_file()]
             if missing:
                 raise FileNotFoundError(f"Kitti141: pair ({raw_frame!r}, {stereo_id!r}) needs "

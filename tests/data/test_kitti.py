@@ -191,6 +191,18 @@ def test_kitti141_combines_raw_scans_and_kitti2015_ground_truth(tmp_path):
         Kitti141(raw, stereo, [("2011_09_26_drive_0001_sync/0000000007", 1)])
 
 
+def test_raw_scans_without_their_lidar_calibration_are_refused(tmp_path):
+    """Without calib_velo_to_cam.txt the transform would be identity: the scans would land
+    on the wrong pixels, silently. Both datasets that project raw scans say which file."""
+    raw, stereo = write_raw(tmp_path / "raw"), write_kitti2015(tmp_path / "stereo")
+    (raw / "2011_09_26" / "calib_velo_to_cam.txt").unlink()
+    with pytest.raises(FileNotFoundError, match=r"calib_velo_to_cam.txt' does not exist"):
+        KittiRaw(raw)
+    with pytest.raises(FileNotFoundError, match="needs files that do not exist: .*"
+                       "calib_velo_to_cam.txt"):
+        Kitti141(raw, stereo, [("2011_09_26_drive_0001_sync/0000000001", 1)])
+
+
 def test_raw_frame_and_pair_parsing(tmp_path):
     assert parse_raw_frame("2011_09_26/2011_09_26_drive_0017_sync/50") == (
         "2011_09_26_drive_0017_sync", "0000000050")
