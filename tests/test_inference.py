@@ -166,3 +166,23 @@ def test_predict_size_mismatch_names_the_argument(pair):
         predict(tiny_net(), left, right[:, :40])
     with pytest.raises(ValueError, match="lidar_left: expected the size of left"):
         predict(tiny_net(), left, right, lidar[:30])
+
+
+def test_points_that_miss_the_images_warn_and_bad_clouds_name_the_argument():
+    from lsn.data.calibration import Calibration
+    from lsn.inputs import as_points, lidar_maps_from_points
+
+    calib = Calibration(P_left=[[100.0, 0, 32, 0], [0, 100.0, 16, 0], [0, 0, 1, 0]],
+                        P_right=[[100.0, 0, 32, -50.0], [0, 100.0, 16, 0], [0, 0, 1, 0]])
+    behind = np.array([[0.0, 0.0, -5.0, 1.0], [1.0, 0.0, -3.0, 1.0]], np.float32)
+    with pytest.warns(UserWarning, match="none of the 2 points projects into the 32 x 64"):
+        left, right = lidar_maps_from_points(behind, calib, (32, 64))
+    assert left.shape == right.shape == (1, 1, 32, 64) and not left.any()
+    ahead = np.array([[0.0, 0.0, 10.0]])
+    left, _ = lidar_maps_from_points(ahead, calib, (32, 64))
+    assert left[0, 0, 16, 32] == pytest.approx(100.0 * 0.5 / 10.0)  # f B / z at (cx, cy)
+    assert as_points(torch.ones(3, 4)).shape == (3, 3)
+    with pytest.raises(TypeError, match="points: expected float coordinates"):
+        as_points(np.ones((2, 3), bool))
+    with pytest.raises(TypeError, match="expected points"):
+        as_points("scan.bin")
