@@ -50,7 +50,7 @@ def _existing(path: PathLike) -> Path:
     return path
 
 
-def _map_array(x: object, name: str) -> np.ndarray:
+def as_map(x: object, name: str = "map") -> np.ndarray:
     """A single-channel map as an ``(H, W)`` float64 array, from NumPy or torch."""
     if isinstance(x, torch.Tensor):
         x = x.detach().cpu().double().numpy()
@@ -124,7 +124,7 @@ def _read_uint16_map(path: PathLike, what: str) -> np.ndarray:
 
 
 def _write_uint16_map(path: PathLike, values: object, name: str, unit: str) -> None:
-    array = _map_array(values, name)
+    array = as_map(values, name)
     if not np.isfinite(array).all():
         raise InputError(f"{name}: expected finite values (0 = invalid), got "
                          f"{int((~np.isfinite(array)).sum())} non-finite")
@@ -252,7 +252,7 @@ def read_confidence_png(path: PathLike) -> np.ndarray:
 def write_confidence_png(path: PathLike, confidence: object) -> None:
     """Write a confidence map in [0, 1] (NumPy ``(H, W)`` or a tensor ``(1, H, W)`` /
     ``(1, 1, H, W)``) as a 16-bit grey PNG of ``round(c * 65535)``, atomically."""
-    array = _map_array(confidence, "confidence").astype(np.float64)
+    array = as_map(confidence, "confidence").astype(np.float64)
     if not np.isfinite(array).all() or (array.size and not 0 <= array.min() <= array.max() <= 1):
         raise InputError("confidence: expected finite values in [0, 1]")
     encoded = np.round(array * CONFIDENCE_PNG_SCALE).astype(np.uint16)
@@ -303,7 +303,7 @@ def write_pfm(path: PathLike, array: object, scale: float = 1.0) -> None:
     Little-endian; ``scale`` is stored as the header's magnitude (readers ignore it here).
     """
     if isinstance(array, torch.Tensor):
-        values = _map_array(array, "array")
+        values = as_map(array, "array")
     else:
         values = np.asarray(array, dtype=np.float64)
         if values.ndim == 3 and values.shape[2] == 1:

@@ -373,19 +373,6 @@ class CloudOptions:
     max_depth: float = 80.0
 
 
-def _as_map(x):
-    """An ``(H, W)`` float32 NumPy map of a NumPy array or a tensor ``(1, 1, H, W)``."""
-    import numpy as np
-    import torch
-
-    if isinstance(x, torch.Tensor):
-        x = x.detach().cpu().to(torch.float32).numpy()
-    array = np.asarray(x, np.float32)
-    while array.ndim > 2 and array.shape[0] == 1:
-        array = array[0]
-    return array
-
-
 def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *,
                   confidence=None, min_confidence: float = 0.0,
                   cloud: CloudOptions | None = None) -> dict:
@@ -404,13 +391,13 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
     import torch
 
     from lsn.data.geometry import disparity_to_depth
-    from lsn.io import (PNG_MAX, to_uint8, write_confidence_png, write_depth_png,
+    from lsn.io import (PNG_MAX, as_map, to_uint8, write_confidence_png, write_depth_png,
                         write_disparity_png, write_image)
     from lsn.pointcloud import disparity_to_camera_points, write_ply
     from lsn.viz import colorize_disparity
 
-    d = np.clip(np.nan_to_num(_as_map(disparity)), 0.0, PNG_MAX).astype(np.float32)
-    c = None if confidence is None else _as_map(confidence)
+    d = np.clip(np.nan_to_num(as_map(disparity, "disparity")), 0.0, PNG_MAX).astype(np.float32)
+    c = None if confidence is None else as_map(confidence, "confidence").astype(np.float32)
     if c is not None and min_confidence > 0:
         d = np.where(c >= min_confidence, d, np.float32(0.0))
     paths = {"disparity": out / "disparity" / f"{name}.png"}
