@@ -1,4 +1,5 @@
-"""What every classical matcher returns, and the right view of a matcher that gives the left."""
+"""What every classical matcher returns, the checks of its input pair, the left-right
+disagreement, and the right view of a matcher that gives the left."""
 
 from __future__ import annotations
 
@@ -6,6 +7,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from lsn.errors import InputError, InputTypeError
+from lsn.io import to_uint8
 
 
 @dataclass
@@ -43,3 +47,44 @@ def both_views(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity:
     mirrored = matcher(np.ascontiguousarray(right[:, ::-1]),
                        np.ascontiguousarray(left[:, ::-1]), max_disparity)
     return matcher(left, right, max_disparity), mirrored.mirrored()
+
+
+def pair_inputs(left: object, right: object) -> tuple[np.ndarray, np.ndarray]:
+    """A classical matcher's pair, checked: contiguous uint8 ``(H, W, 3)`` or ``(H, W)``
+    arrays of one shape (floats in [0, 1] are converted).
+
+    Raises:
+        TypeError: not NumPy arrays, or of two dtypes.
+        ValueError: another shape, or two shapes, or (for floats) values outside [0, 1].
+    """
+    for name, image in (("left", left), ("right", right)):
+        if not isinstance(image, np.ndarray):
+            raise InputTypeError(f"{name}: expected a NumPy array, got {type(image).__name__}")
+        if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+            raise InputError(f"{name}: expected shape (H, W, 3) or (H, W), got {image.shape}")
+    if right.shape != left.shape:
+        raise InputError(f"right: expected the shape of left {left.shape}, got {right.shape}")
+    if right.dtype != left.dtype:
+        raise InputTypeError(f"right: expected the dtype of left ({left.dtype}), got {right.dtype}")
+    return to_uint8(left, "left"), to_uint8(right, "right")
+
+
+def disagreement(own: np.ndarray, other: np.ndarray, side: str) -> np.ndarray:
+    """The left-right check's ``|d(x) - d_other(x -+ d(x))|`` px, the match rounded to a
+    pixel; inf where either is invalid (NaN) or the match leaves the image.
+
+    Args:
+        own: (H, W) disparity of the view ``side`` (``"left"`` or ``"right"``), px, NaN
+            where invalid.
+        other: (H, W) disparity of the other view, the same way.
+    """
+    height, width = own.shape
+    valid = np.isfinite(own)
+    d = np.where(valid, own, 0.0)
+    match = np.rint(np.arange(width)[None, :] + (-d if side == "left" else d))
+    inside = valid & (match >= 0) & (match < width)
+    match = np.clip(match, 0, width - 1).astype(np.intp)
+    seen = other[np.arange(height)[:, None], match]
+    out = np.abs(d - seen)
+    out[~inside | ~np.isfinite(seen)] = np.inf
+    return out

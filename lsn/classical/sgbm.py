@@ -46,9 +46,8 @@ import numpy as np
 from pydantic import Field, model_validator
 from scipy import ndimage
 
-from lsn.classical.base import ClassicalDisparity
+from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs
 from lsn.errors import InputError, InputTypeError
-from lsn.io import to_uint8
 from lsn.registries import CLASSICAL
 from lsn.spec import Spec, validate
 
@@ -158,9 +157,9 @@ class SGBM:
         valid = np.isfinite(own)
         penalty = _local_std(own, valid, max(self.spec.block_size, 3))
         if other is not None and self.spec.lr_check:
-            disagreement = _disagreement(own, other, side)
-            valid &= disagreement <= self.spec.lr_tolerance
-            penalty = penalty + np.where(valid, disagreement, 0.0)
+            gap = disagreement(own, other, side)
+            valid &= gap <= self.spec.lr_tolerance
+            penalty = penalty + np.where(valid, gap, 0.0)
         confidence = np.where(valid, np.exp(-penalty / self.spec.confidence_scale), 0.0)
         return ClassicalDisparity(np.where(valid, own, 0.0).astype(np.float32),
                                   confidence.astype(np.float32), valid)
@@ -225,45 +224,16 @@ def num_disparities(max_disparity: float, width: int | None = None) -> int:
     return n
 
 
-def _image(image: np.ndarray, name: str) -> np.ndarray:
-    """``image`` as a contiguous uint8 (H, W, 3) or (H, W) array."""
-    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
-        raise InputError(f"{name}: expected shape (H, W, 3) or (H, W), got {image.shape}")
-    return to_uint8(image, name)
-
-
 def _inputs(left: object, right: object, max_disparity: float
             ) -> tuple[np.ndarray, np.ndarray, int]:
     """The pair as uint8 arrays and OpenCV's ``numDisparities``, after checking them."""
-    for name, image in (("left", left), ("right", right)):
-        if not isinstance(image, np.ndarray):
-            raise InputTypeError(f"{name}: expected a NumPy array, got {type(image).__name__}")
-    if right.shape != left.shape:
-        raise InputError(f"right: expected the shape of left {left.shape}, got {right.shape}")
-    if right.dtype != left.dtype:
-        raise InputTypeError(f"right: expected the dtype of left ({left.dtype}), got {right.dtype}")
-    left, right = _image(left, "left"), _image(right, "right")
+    left, right = pair_inputs(left, right)
     return left, right, num_disparities(max_disparity, left.shape[1])
 
 
 def _flipped(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The mirrored pair whose left-view disparity is the right view's, mirrored."""
     return np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1])
-
-
-def _disagreement(own: np.ndarray, other: np.ndarray, side: str) -> np.ndarray:
-    """``|d(x) - d_other(x -+ d(x))|`` px, the match rounded to a pixel; inf where either is
-    invalid or the match leaves the image. ``side`` is the view of ``own``."""
-    height, width = own.shape
-    valid = np.isfinite(own)
-    d = np.where(valid, own, 0.0)
-    match = np.rint(np.arange(width)[None, :] + (-d if side == "left" else d))
-    inside = valid & (match >= 0) & (match < width)
-    match = np.clip(match, 0, width - 1).astype(np.intp)
-    seen = other[np.arange(height)[:, None], match]
-    out = np.abs(d - seen)
-    out[~inside | ~np.isfinite(seen)] = np.inf
-    return out
 
 
 def _local_std(disparity: np.ndarray, valid: np.ndarray, window: int) -> np.ndarray:

@@ -1,0 +1,431 @@
+"""Census + semi-global matching (Hirschmüller, TPAMI 2008), optionally guided by the Lidar.
+
+The strongest classical Lidar-stereo fusion a stereo engineer builds in an afternoon, and
+the classical partner of :func:`lsn.fuse`. Written in torch (CPU or GPU, the images' device
+chosen by ``device``), the cost volume as ``(H, W, D)`` int16 with the disparity axis last,
+and no loop over pixels, only over the scan line:
+
+1. **Census cost.** Each pixel of the grey image gets a ``census_height x census_width``
+   census: one bit per neighbour, set where the neighbour is darker than the centre (the
+   centre itself is left out; at most 63 bits, packed in an int64). The matching cost of
+   left pixel ``x`` at disparity ``d`` is the Hamming distance of the census at ``x`` in the
+   left image and ``x - d`` in the right one, divided by the number of bits: a cost
+   ``C(p, d)`` in [0, 1]. Where ``x - d`` leaves the right image the cost is 1.
+2. **Guidance by the Lidar** (Poggi et al., CVPR 2019, "Guided Stereo Matching", in the
+   form written for a cost): at each Lidar pixel with disparity ``h`` (px),
+   ``C(p, d) += k (1 - exp(-(d - h)^2 / (2 c^2)))`` before aggregation, so that SGM spreads
+   the hint to the pixels around it. ``k = 0`` (or no Lidar) turns it off.
+3. **Semi-global aggregation** along 4 (horizontal and vertical) or 8 (and the diagonals)
+   paths r: ``L_r(p, d) = C(p, d) + min(L_r(p - r, d), L_r(p - r, d -+ 1) + P1,
+   min_k L_r(p - r, k) + P2) - min_k L_r(p - r, k)``, and ``S(p, d) = sum_r L_r(p, d)``. A
+   path starts at the image border with ``L_r = C``.
+4. **Both views from one aggregation.** Winner-take-all on ``S`` gives the left view; the
+   right view's volume is the same one read along the match, ``S_R(x, d) = S(x + d, d)``
+   (columns where ``x + d`` leaves the image are never chosen). Each winner is refined by a
+   parabola through its two neighbours' costs (sub-pixel, within +-0.5 px).
+5. **Speckle filter** (OpenCV's ``filterSpeckles``: connected regions of at most
+   ``speckle_window`` pixels whose neighbours differ by at most ``speckle_range`` px are
+   removed) and the **left-right check** ``|d_L(x) - d_R(x - d_L)| <= lr_tolerance``.
+6. **Confidence** from the aggregated cost: ``1 - S_1 / S_2``, ``S_1`` the best cost and
+   ``S_2`` the best one more than 1 px away from it (0 where the two are alike, near 1 for a
+   sharp, unique minimum), 0 where a check removed the pixel.
+
+The cost, the penalties and the guidance are fixed-point: one unit of cost is
+:func:`cost_units` int16 steps, as many as the sum over the paths can hold without overflow
+(each ``L_r`` is at most ``C + P2``). Memory: ``H W D`` int16 cells for the cost, as many for
+the aggregate (and the right view reads it in place), a KITTI frame at 192 disparities
+about 0.4 GB; the census volume is built in strips of rows.
+
+Example:
+    >>> rng = np.random.default_rng(0)
+    >>> base = (rng.random((32, 96)) * 255).astype(np.uint8)
+    >>> out = census_sgm(base[:, :80], base[:, 4:84], max_disparity=16)
+    >>> float(np.median(out.disparity[out.valid]))
+    4.0
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from pydantic import Field, model_validator
+from torch import Tensor
+
+from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs
+from lsn.errors import InputError
+from lsn.registries import CLASSICAL
+from lsn.spec import Spec, validate
+
+INT16_MAX = 32767
+BLOCK = 64
+"""Left pixels of a row matched at once by one block of the cost's GEMM."""
+
+
+class CensusSGMSpec(Spec):
+    """Census cost, semi-global matching, both views from one aggregation; guided by the
+    Lidar when given one. Costs and penalties in units of the census cost, which is in [0, 1]."""
+
+    type: Literal["census-sgm"] = "census-sgm"
+    census_height: int = Field(7, ge=1, le=15, description="census window rows, px (odd)")
+    census_width: int = Field(9, ge=1, le=15, description="census window columns, px (odd); "
+                              "at most 63 neighbours in all")
+    paths: Literal[4, 8] = Field(8, description="aggregation paths: 4 (rows and columns) or "
+                                 "8 (and the diagonals)")
+    p1: float = Field(0.3, gt=0, description="penalty of a 1 px disparity change")
+    p2: float = Field(1.5, gt=0, description="penalty of a larger change (> p1)")
+    guidance_k: float = Field(1.0, ge=0, le=16, description="height k of the Lidar's "
+                              "guidance, 1 - exp(-(d - h)^2 / 2 c^2) times k; 0 = off")
+    guidance_c: float = Field(1.0, gt=0, description="width c of the guidance, px")
+    lr_check: bool = Field(True, description="invalidate pixels the other view disagrees with")
+    lr_tolerance: float = Field(1.0, gt=0, description="largest left-right disagreement "
+                                "kept, px")
+    speckle_window: int = Field(100, ge=0, description="largest speckle removed, px; 0 = off")
+    speckle_range: float = Field(2.0, ge=0, description="disparity step within a speckle, px")
+    device: str | None = Field(None, description="torch device of the matching; None: cuda "
+                               "when available, else cpu")
+
+    @model_validator(mode="after")
+    def _odd_and_ordered(self) -> "CensusSGMSpec":
+        for name in ("census_height", "census_width"):
+            if getattr(self, name) % 2 == 0:
+                raise InputError(f"{name}: expected an odd number, got {getattr(self, name)}")
+        bits = self.census_height * self.census_width - 1
+        if not 1 <= bits <= 63:
+            raise InputError(f"census_height, census_width: expected 2 to 64 pixels in the "
+                             f"window (63 neighbours at most), got {self.census_height} x "
+                             f"{self.census_width}")
+        if self.p2 <= self.p1:
+            raise InputError(f"p2: expected more than p1 = {self.p1}, got {self.p2}")
+        return self
+
+
+@CLASSICAL.register
+class CensusSGM:
+    """The matcher of :func:`census_sgm`, configured once:
+    ``CensusSGM(...)(left, right, max_disparity, lidar_left=None)``.
+
+    Args: the fields of :class:`CensusSGMSpec`.
+    """
+
+    Spec = CensusSGMSpec
+
+    def __init__(self, census_height: int = 7, census_width: int = 9, paths: int = 8,
+                 p1: float = 0.3, p2: float = 1.5, guidance_k: float = 1.0,
+                 guidance_c: float = 1.0, lr_check: bool = True, lr_tolerance: float = 1.0,
+                 speckle_window: int = 100, speckle_range: float = 2.0,
+                 device: str | None = None):
+        self.spec: CensusSGMSpec = validate(CensusSGMSpec, {
+            "census_height": census_height, "census_width": census_width, "paths": paths,
+            "p1": p1, "p2": p2, "guidance_k": guidance_k, "guidance_c": guidance_c,
+            "lr_check": lr_check, "lr_tolerance": lr_tolerance,
+            "speckle_window": speckle_window, "speckle_range": speckle_range,
+            "device": device}, "census-sgm")
+
+    def __call__(self, left: np.ndarray, right: np.ndarray, max_disparity: float,
+                 lidar_left: np.ndarray | None = None) -> ClassicalDisparity:
+        """The left view's disparity; see :func:`census_sgm`."""
+        return self.pair(left, right, max_disparity, lidar_left)[0]
+
+    def pair(self, left: np.ndarray, right: np.ndarray, max_disparity: float,
+             lidar_left: np.ndarray | None = None
+             ) -> tuple[ClassicalDisparity, ClassicalDisparity]:
+        """Both views' disparities (left, right) from one aggregation, each checked against
+        the other (with ``lr_check``)."""
+        s = self.spec
+        left, right = pair_inputs(left, right)
+        count = disparity_count(max_disparity, left.shape[1])
+        lidar = _lidar(lidar_left, left.shape[:2])
+        device = torch.device(s.device if s.device is not None else
+                              "cuda" if torch.cuda.is_available() else "cpu")
+        unit = cost_units(census_bits(s.census_height, s.census_width), s.paths,
+                          s.guidance_k if lidar is not None else 0.0, s.p2)
+        with torch.inference_mode():
+            grey = [torch.from_numpy(_grey(x)).to(device) for x in (left, right)]
+            signs = [census(g, s.census_height, s.census_width) for g in grey]
+            cost = census_cost(*signs, count, unit)
+            del signs
+            if lidar is not None and s.guidance_k > 0:
+                guide(cost, torch.from_numpy(lidar).to(device), s.guidance_k * unit,
+                      s.guidance_c)
+            h, w = grey[0].shape
+            padded = torch.full((h, w + count, count), INT16_MAX, dtype=torch.int16,
+                                device=device)  # S, and the columns the right view reads past it
+            aggregate(cost, round(s.p1 * unit), round(s.p2 * unit), s.paths, out=padded[:, :w])
+            # the cost's memory is the winners' workspace (it holds at least H W D cells)
+            scratch = cost.as_strided((h, w, count), (w * count, count, 1), 0)
+            views = [winner(padded[:, :w], scratch),
+                     winner(scratch.copy_(right_view(padded, w)), scratch)]
+        d_left, d_right = [_speckles(d.cpu().numpy(), s.speckle_window, s.speckle_range)
+                           for d, _ in views]
+        c_left, c_right = [c.cpu().numpy() for _, c in views]
+        return (self._result(d_left, d_right, c_left, "left"),
+                self._result(d_right, d_left, c_right, "right"))
+
+    def _result(self, own: np.ndarray, other: np.ndarray, confidence: np.ndarray, side: str
+                ) -> ClassicalDisparity:
+        valid = np.isfinite(own)
+        if self.spec.lr_check:
+            valid &= disagreement(own, other, side) <= self.spec.lr_tolerance
+        return ClassicalDisparity(np.where(valid, own, 0.0).astype(np.float32),
+                                  np.where(valid, confidence, 0.0).astype(np.float32), valid)
+
+    def __repr__(self) -> str:
+        fields = ", ".join(f"{k}={v!r}" for k, v in self.spec.model_dump().items() if k != "type")
+        return f"CensusSGM({fields})"
+
+
+def census_sgm(left: np.ndarray, right: np.ndarray, max_disparity: float,
+               lidar_left: np.ndarray | None = None, **options: Any) -> ClassicalDisparity:
+    """The left view's disparity by census + SGM, guided by ``lidar_left`` (module docstring).
+
+    Args:
+        left, right: a rectified pair, uint8 ``(H, W, 3)`` or ``(H, W)``, or floats in
+            [0, 1] of those shapes; the same shape and dtype.
+        max_disparity: the largest disparity searched, px (disparities 0 to
+            ``ceil(max_disparity)``); narrower than the image.
+        lidar_left: ``(H, W)`` Lidar disparity of the left view, px, 0 = no point; None (or
+            ``guidance_k=0``): no guidance.
+        **options: the fields of :class:`CensusSGMSpec`.
+
+    Returns:
+        :class:`ClassicalDisparity` of the left view: disparity (H, W) float32 px, 0 where
+        invalid; confidence (H, W) float32 in [0, 1]; valid (H, W) bool.
+
+    Raises:
+        ValueError / TypeError: naming the argument, for a bad image, Lidar or range.
+    """
+    return CensusSGM(**options)(left, right, max_disparity, lidar_left)
+
+
+def disparity_count(max_disparity: float, width: int) -> int:
+    """The number of disparities searched, ``ceil(max_disparity) + 1`` (0 px included).
+
+    Raises:
+        ValueError: ``max_disparity`` not a positive finite number, or not narrower than the
+            image (``width`` px).
+    """
+    if isinstance(max_disparity, bool) or not isinstance(max_disparity, (int, float, np.number)):
+        raise InputError(f"max_disparity: expected a number of px, got "
+                         f"{type(max_disparity).__name__}")
+    if not (math.isfinite(max_disparity) and max_disparity > 0):
+        raise InputError(f"max_disparity: expected a positive number of px, got {max_disparity}")
+    count = math.ceil(float(max_disparity)) + 1
+    if count > width:
+        raise InputError(f"max_disparity: expected a range narrower than the image's width "
+                         f"({width} px), got {max_disparity}")
+    return count
+
+
+def census_bits(height: int, width: int) -> int:
+    """Bits of a ``height x width`` census: every neighbour of the centre."""
+    return height * width - 1
+
+
+def cost_units(bits: int, paths: int, guidance: float, p2: float) -> int:
+    """int16 steps per unit of cost: a multiple of ``bits`` (so that a Hamming distance is
+    exact), as large as lets the sum over ``paths`` paths of ``L_r <= C + P2`` (with ``C`` at
+    most ``1 + guidance``) stay below 2^15, and at most 8 steps a bit."""
+    per_bit = min(8, INT16_MAX // (paths * bits * (1 + guidance + p2) + 1))
+    if per_bit < 1:
+        raise InputError(f"guidance_k, p2: expected a sum 1 + k + p2 that {paths} paths can "
+                         f"add up in 16 bits, got 1 + {guidance} + {p2}")
+    return per_bit * bits
+
+
+def census(grey: Tensor, height: int, width: int) -> Tensor:
+    """The census transform as signs: (H, W) grey -> (H, bits, W) float32, entry i +1 where
+    neighbour i of the ``height x width`` window (row-major, the centre left out) is darker
+    than the centre, else -1. Neighbours outside the image repeat the border pixel."""
+    rows, cols = height // 2, width // 2
+    padded = torch.nn.functional.pad(grey[None, None], (cols, cols, rows, rows),
+                                     mode="replicate")[0, 0]
+    h, w = grey.shape
+    out = torch.empty(h, census_bits(height, width), w, dtype=torch.float32,
+                      device=grey.device)
+    bit = 0
+    for dy in range(height):
+        for dx in range(width):
+            if dy == rows and dx == cols:
+                continue
+            torch.lt(padded[dy:dy + h, dx:dx + w], grey, out=out[:, bit])
+            bit += 1
+    return out.mul_(2).sub_(1)
+
+
+def census_cost(left: Tensor, right: Tensor, count: int, unit: int) -> Tensor:
+    """The matching cost volume of two censuses (:func:`census`, (H, bits, W) +-1): (H, W,
+    count) int16, ``C(y, x, d) = unit * hamming(left[y, x], right[y, x - d]) / bits``;
+    ``unit`` where ``x - d`` leaves the image.
+
+    The Hamming distance of two censuses a, b of ``bits`` signs is ``(bits - a . b) / 2``,
+    and the dot products of a row's left pixels with the right pixels 0 to ``count - 1``
+    columns to their left are a banded matrix product: blocks of :data:`BLOCK` left pixels
+    against the ``BLOCK + count - 1`` right pixels they can match, one batched GEMM a row
+    on strided views of the censuses (no copy), the band read out of each block.
+    """
+    h, bits, w = left.shape
+    blocks = -(-w // BLOCK)
+    span = BLOCK + count - 1  # right pixels a block of left pixels can match
+    step = unit // bits  # int16 steps per bit
+    a = torch.nn.functional.pad(left, (0, blocks * BLOCK - w))
+    # right pixels from column -(count - 1) (0 before the image) to the padded end
+    b = torch.nn.functional.pad(right, (count - 1, blocks * BLOCK - w))
+    # step * hamming = step / 2 * (bits - a . b), in the GEMM's epilogue
+    offset = torch.full((1, 1, 1), step * bits / 2, device=left.device)
+    cost = torch.empty(h, blocks, BLOCK, count, dtype=torch.int16, device=left.device)
+    for y in range(h):
+        pixels = a[y].as_strided((blocks, BLOCK, bits), (BLOCK, 1, a.shape[-1]))
+        windows = b[y].as_strided((blocks, bits, span), (BLOCK, b.shape[-1], 1))
+        dots = torch.baddbmm(offset, pixels, windows, alpha=-step / 2)
+        # block pixel i against window column i + count - 1 - d
+        band = dots.as_strided((blocks, BLOCK, count), (BLOCK * span, span + 1, 1))
+        cost[y] = band.flip(-1)
+    cost = cost.view(h, blocks * BLOCK, count)[:, :w]
+    outside = torch.arange(count, device=left.device)[None, :] > torch.arange(
+        w, device=left.device)[:, None]  # (W, D): x - d < 0
+    cost.masked_fill_(outside[None], unit)
+    return cost
+
+
+def guide(cost: Tensor, lidar: Tensor, height: float, width: float) -> None:
+    """Add the Lidar's guidance to ``cost`` (H, W, D) in place:
+    ``height (1 - exp(-(d - h)^2 / (2 width^2)))`` at each pixel with a point ``h > 0`` px."""
+    rows, cols = torch.nonzero(lidar > 0, as_tuple=True)
+    hint = lidar[rows, cols].to(torch.float32)[:, None]
+    d = torch.arange(cost.shape[-1], device=cost.device, dtype=torch.float32)[None]
+    extra = height * (1 - torch.exp(-(d - hint) ** 2 / (2 * width ** 2)))
+    cost[rows, cols] += extra.round().to(torch.int16)
+
+
+def _step(prev: Tensor, cost: Tensor, p1: int, p2: int, out: Tensor, near: Tensor) -> None:
+    """One step of the SGM recurrence along a path: ``prev`` (N, D) the previous pixels'
+    ``L_r``, ``cost`` (N, D) these pixels' ``C``; their ``L_r`` is written to ``out``
+    (``near`` is scratch of that shape)."""
+    least = prev.amin(-1, keepdim=True)
+    torch.minimum(prev, least + p2, out=out)
+    torch.add(prev, p1, out=near)
+    torch.minimum(out[:, 1:], near[:, :-1], out=out[:, 1:])
+    torch.minimum(out[:, :-1], near[:, 1:], out=out[:, :-1])
+    out -= least
+    out += cost
+
+
+def aggregate(cost: Tensor, p1: int, p2: int, paths: int, out: Tensor | None = None
+              ) -> Tensor:
+    """``S(p, d) = sum_r L_r(p, d)`` over 4 or 8 paths (module docstring): (H, W, D) int16,
+    written to ``out`` when given (an (H, W, D) int16 tensor, e.g. a view of a larger one).
+
+    The horizontal paths step along the columns (all rows at once), the others along the
+    rows (all columns at once). Each path keeps two buffers, the previous and the current
+    pixels' ``L_r``; a row path's buffer has a column of zeros on either side, which a
+    diagonal path reads as the neighbour of a border pixel (a path that starts there has
+    ``L_r = C``, as at any border).
+    """
+    h, w, count = cost.shape
+    total = torch.zeros_like(cost) if out is None else out.zero_()
+    options = {"dtype": cost.dtype, "device": cost.device}
+    for columns in (range(w), range(w - 1, -1, -1)):  # left to right, right to left
+        buffers = [torch.zeros(h, count, **options) for _ in range(2)]
+        near = torch.empty(h, count, **options)
+        for i, x in enumerate(columns):
+            prev, current = buffers[i % 2], buffers[1 - i % 2]
+            _step(prev, cost[:, x], p1, p2, current, near)
+            total[:, x] += current
+    near = torch.empty(w, count, **options)
+    for rows in (range(h), range(h - 1, -1, -1)):  # top to bottom, bottom to top
+        for shift in (0, 1, -1) if paths == 8 else (0,):  # from the previous row's x - shift
+            buffers = [torch.zeros(w + 2, count, **options) for _ in range(2)]
+            for i, y in enumerate(rows):  # buffer column j holds pixel j - 1
+                prev = buffers[i % 2][1 - shift:1 - shift + w]
+                current = buffers[1 - i % 2][1:w + 1]
+                _step(prev, cost[y], p1, p2, current, near)
+                total[y] += current
+    return total
+
+
+def right_view(padded: Tensor, width: int) -> Tensor:
+    """The right view's aggregated volume, read in place from the left one,
+    ``S_R(x, d) = S(x + d, d)``.
+
+    Args:
+        padded: (H, W + D, D) int16: ``S`` in the first ``width`` (W) columns, INT16_MAX in
+            the other D (read where ``x + d`` leaves the image).
+    Returns:
+        (H, W, D) int16, a strided view of ``padded``.
+    """
+    h, _, count = padded.shape
+    return padded.as_strided((h, width, count), (padded.stride(0), count, count + 1))
+
+
+def winner(total: Tensor, scratch: Tensor) -> tuple[Tensor, Tensor]:
+    """Winner-take-all with a parabola's sub-pixel offset, and the confidence
+    ``1 - S_1 / S_2``.
+
+    Args:
+        total: (H, W, D) int16 aggregated costs (INT16_MAX: not matchable).
+        scratch: (H, W, D) int16 workspace (may be ``total`` itself, which is then
+            overwritten).
+
+    Returns:
+        (H, W) float32 disparity, px (NaN where nothing was matchable), and (H, W) float32
+        confidence in [0, 1].
+    """
+    count = total.shape[-1]
+    if scratch is not total:
+        scratch.copy_(total)
+    best, index = scratch.min(-1)
+    at = index[..., None]
+    low = scratch.gather(-1, (at - 1).clamp_min(0))[..., 0].float()
+    high = scratch.gather(-1, (at + 1).clamp_max(count - 1))[..., 0].float()
+    centre = best.float()
+    curve = low - 2 * centre + high
+    inner = (index > 0) & (index < count - 1) & (curve > 0)
+    offset = torch.where(inner, (low - high) / (2 * curve.clamp_min(1e-6)), 0.0)
+    disparity = index.float() + offset.clamp(-0.5, 0.5)
+    # S_2: the best cost more than 1 px from the winner
+    near = (at + torch.tensor([-1, 0, 1], device=total.device)).clamp(0, count - 1)
+    second = scratch.scatter_(-1, near, INT16_MAX).amin(-1).float()
+    confidence = torch.where(second > 0, 1 - centre / second.clamp_min(1), 0.0).clamp(0, 1)
+    disparity = torch.where(best < INT16_MAX, disparity, float("nan"))
+    return disparity, confidence
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    """(H, W) float32 luminance of a uint8 (H, W, 3) or (H, W) image."""
+    if image.ndim == 2:
+        return image.astype(np.float32)
+    return image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+
+
+def _lidar(lidar: Any, shape: tuple[int, int]) -> np.ndarray | None:
+    """``lidar`` as an (H, W) float32 map of finite disparities >= 0, or None when absent or
+    empty."""
+    if lidar is None:
+        return None
+    if isinstance(lidar, Tensor):
+        lidar = lidar.detach().cpu().numpy()
+    lidar = np.asarray(lidar, dtype=np.float32)
+    lidar = lidar.reshape(lidar.shape[-2:]) if lidar.ndim > 2 and lidar.size == np.prod(
+        lidar.shape[-2:]) else lidar
+    if lidar.shape != shape:
+        raise InputError(f"lidar_left: expected the images' size {shape} (H, W), got shape "
+                         f"{lidar.shape}")
+    if not np.isfinite(lidar).all() or (lidar < 0).any():
+        raise InputError("lidar_left: expected finite disparities >= 0 px (0 = no point), got "
+                         f"values in [{np.nanmin(lidar)}, {np.nanmax(lidar)}]")
+    return lidar if (lidar > 0).any() else None
+
+
+def _speckles(disparity: np.ndarray, window: int, step: float) -> np.ndarray:
+    """``disparity`` (NaN = invalid) with OpenCV's speckle filter applied (NaN where removed)."""
+    if window <= 0:
+        return disparity
+    import cv2
+
+    valid = np.isfinite(disparity)
+    fixed = np.where(valid, np.rint(disparity * 16), -16).astype(np.int16)
+    cv2.filterSpeckles(fixed, -16, window, max(1, int(round(step * 16))))
+    return np.where(valid & (fixed >= 0), disparity, np.nan).astype(np.float32)
