@@ -12,6 +12,13 @@ seconds each row took, for:
 - ``SGBM, left-right checked``: the same with lsn's stricter check of both views
   (:mod:`lsn.classical.sgbm`), holes filled likewise: what lsn's stereo-only path builds on;
 - ``SGBM + Lidar fill``: SGBM where valid, the nearest Lidar point elsewhere;
+- ``census SGM``: census + semi-global matching (:mod:`lsn.classical.census_sgm`, no
+  Lidar), holes filled from the background side;
+- ``census SGM guided + Lidar fill``: the same with its cost guided by the Lidar (Poggi et
+  al., CVPR 2019), the nearest Lidar point in its holes: the strongest classical fusion;
+- ``VPP + SGBM + Lidar fill`` and ``VPP + guided census SGM + Lidar fill``: those matchers
+  on the pair painted with virtual patterns at the Lidar's points (Bartolomei et al., ICCV
+  2023, ``benchmarks/vpp.py``: a peer's method, patent pending, not in lsn);
 - ``lsn stereo-only``: :func:`lsn.fuse` without the Lidar;
 - ``lsn network``: the fusion network alone (the shipped weights, the range from the
   data, no adaptation, no merge);
@@ -39,14 +46,19 @@ import numpy as np
 import torch
 
 import lsn
+import vpp  # beside this script: the peer's virtual patterns
 from lsn.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
+from lsn.classical.census_sgm import census_sgm
 from lsn.classical.sgbm import sgbm
 from lsn.disparity_range import choose_range
 from lsn.io import to_uint8
 
 COLUMNS = ("bad2", "bad3", "epe", "seconds")
 LIDAR_COLUMNS = ("lidar bad3 @lidar", "fuse bad3 @lidar")
-CLASSICAL_ROWS = ("nearest fill", "SGBM", "SGBM, left-right checked", "SGBM + Lidar fill")
+CLASSICAL_ROWS = ("nearest fill", "SGBM", "SGBM, left-right checked", "SGBM + Lidar fill",
+                  "census SGM", "census SGM guided + Lidar fill", "VPP + SGBM + Lidar fill",
+                  "VPP + guided census SGM + Lidar fill")
+"""Every row without a network: the "best classical row" is the best of these."""
 
 
 def scores(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None = None) -> dict[str, float]:
@@ -77,15 +89,26 @@ def run_scene(scene: Any, adapt: int, progress: bool = False) -> dict[str, dict[
         rows[name] = {**scores(pred, gt), "seconds": seconds}
         return pred
 
-    def classical(lr_check: bool = False) -> Any:  # run by each row that needs it: a row's
+    def classical(lr_check: bool = False, census: bool = False, guided: bool = False,
+                  patterns: bool = False) -> Any:  # run by each row that needs it: a row's
         d = choose_range(16, gt.shape, lidar=lidar if has_lidar else None, left=left,  # seconds
                          right=right).max_disparity                       # are its whole cost
-        return sgbm(left, right, max_disparity=d, lr_check=lr_check)
+        pair = vpp.virtual_patterns(left, right, lidar) if patterns else (left, right)
+        if census:
+            return census_sgm(*pair, max_disparity=d, lidar_left=lidar if guided else None)
+        return sgbm(*pair, max_disparity=d, lr_check=lr_check)
 
     add("nearest fill", lambda: nearest_fill(lidar))
     add("SGBM", lambda: fill_holes(classical().disparity))
     add("SGBM, left-right checked", lambda: fill_holes(classical(lr_check=True).disparity))
     add("SGBM + Lidar fill", lambda: sgbm_lidar_fill(classical(), lidar))
+    add("census SGM", lambda: fill_holes(classical(census=True).disparity))
+    add("census SGM guided + Lidar fill",
+        lambda: sgbm_lidar_fill(classical(census=True, guided=True), lidar))
+    add("VPP + SGBM + Lidar fill",
+        lambda: sgbm_lidar_fill(classical(lr_check=True, patterns=True), lidar))
+    add("VPP + guided census SGM + Lidar fill",
+        lambda: sgbm_lidar_fill(classical(census=True, guided=True, patterns=True), lidar))
     add("lsn stereo-only", lambda: lsn.fuse(left, right, None, progress=False))
     add("lsn network", lambda: lsn.fuse(left, right, lidar, classical=None, return_details=True,
                                        progress=False).network)
@@ -138,7 +161,11 @@ def table(results: dict[str, dict[str, dict[str, float]]]) -> str:
               f"- lsn stereo-only / SGBM (holes filled), mean bad-3: "
               f"{stereo['bad3'] / means['SGBM']['bad3']:.2f}x (target <= 1x); / the "
               f"left-right checked SGBM: "
-              f"{stereo['bad3'] / means['SGBM, left-right checked']['bad3']:.2f}x"]
+              f"{stereo['bad3'] / means['SGBM, left-right checked']['bad3']:.2f}x; / census "
+              f"SGM: {stereo['bad3'] / means['census SGM']['bad3']:.2f}x (target <= 1x)",
+              f"- census SGM / the left-right checked SGBM, mean bad-3: "
+              f"{means['census SGM']['bad3'] / means['SGBM, left-right checked']['bad3']:.2f}x "
+              "(target <= 1x)"]
     if "fuse bad3 @lidar" in fuse:
         lines.append(f"- at the Lidar's pixels, lsn.fuse / raw Lidar, mean bad-3: "
                      f"{fuse['fuse bad3 @lidar'] / fuse['lidar bad3 @lidar']:.2f}x "

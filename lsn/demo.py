@@ -11,8 +11,9 @@ with the ground truth, at full resolution, on every pixel with ground truth:
 - the input Lidar itself (its density and the error of its points);
 - the Lidar alone densified by nearest-neighbour interpolation (no image);
 - OpenCV's SGBM with its holes filled from the background side, the same with lsn's stricter
-  left-right check, and SGBM with its holes filled from the Lidar (the classical pipelines a
-  fusion has to beat);
+  left-right check, and SGBM with its holes filled from the Lidar; census + SGM
+  (:mod:`lsn.classical.census_sgm`) alone, and guided by the Lidar with its holes filled from
+  it, the strongest classical fusion (the classical pipelines a fusion has to beat);
 - stereo alone: :func:`lsn.fuse` without the Lidar;
 - the fusion network alone, and :func:`lsn.fuse` (the network merged with SGBM);
 - :func:`lsn.fuse` on the Lidar's own pixels only, to compare with the input Lidar's row.
@@ -33,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from lsn.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
+from lsn.classical.census_sgm import census_sgm
 from lsn.classical.sgbm import sgbm
 from lsn.data.calibration import Calibration, pinhole_calibration
 from lsn.data.kitti_constants import KITTI_LINES
@@ -163,6 +165,11 @@ def run_demo(out_dir: str | Path = "lsn-demo", *, steps: int = ADAPT_STEPS,
     rows["SGBM, left-right checked"] = _metrics(fill_holes(checked.disparity), gt)
     lidar_fill = sgbm_lidar_fill(classical, lidar)
     rows["SGBM + Lidar fill"] = _metrics(lidar_fill, gt)
+    start = time.perf_counter()
+    rows["census SGM"] = _metrics(fill_holes(census_sgm(left, right, search).disparity), gt)
+    seconds["census SGM"] = time.perf_counter() - start
+    guided = census_sgm(left, right, search, lidar_left=lidar)
+    rows["census SGM guided + Lidar fill"] = _metrics(sgbm_lidar_fill(guided, lidar), gt)
 
     common = dict(adapt_steps=steps, scale=scale, device=device, progress=progress, seed=seed,
                   model=MODEL, pretrained=pretrained, return_details=True)

@@ -7,8 +7,8 @@ The network is the lite preset with the shipped weights, trained on synthetic sc
 (``docs/weights.md``): 400 steps of the paper's self-supervised losses, then 1,400 steps
 that add an L1 term on the scene generator's ground truth. No real image and no real
 ground truth trained it. :func:`fuse` runs it over the disparity range the input needs,
-merges it with a left-right checked SGBM where SGBM is sure (see :func:`fuse` for the
-steps), and returns a dense disparity at the input's size, in the input's pixels.
+merges it with a census SGM guided by the same Lidar where that is sure (see :func:`fuse`
+for the steps), and returns a dense disparity at the input's size, in the input's pixels.
 Optionally (``adapt_steps``) it first adapts the weights to this very pair by the paper's
 self-supervised training (the feedback loop and Eq. 2's losses, no ground truth) at
 ``scale`` times the input size; that is off by default, since it did not pay for its time
@@ -26,7 +26,7 @@ from torch import Tensor
 from torch.utils.data import Dataset
 
 from lsn.build import build_filter
-from lsn.classical.base import ClassicalDisparity
+from lsn.classical.base import ClassicalDisparity, match
 from lsn.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_scores,
                             network_confidence)
 from lsn.confidence_merge import confidence_merge
@@ -58,8 +58,11 @@ LR = 1e-4
 pair for a few steps, a tenth of the paper's training rate (1e-3 made the shipped weights
 worse on the demo pair, see docs/weights.md)."""
 
-CLASSICAL_MATCHER = "sgbm"
-"""The classical matcher :func:`fuse` merges with by default (:mod:`lsn.classical`)."""
+CLASSICAL_MATCHER = "census-sgm"
+"""The classical matcher :func:`fuse` merges with by default (:mod:`lsn.classical`): census +
+SGM guided by the Lidar. On the validation scenes the merge with it has mean bad-3 0.0384
+against 0.0408 with the left-right checked SGBM, and 0.0392 with census SGM unguided
+(``docs/accuracy.md``)."""
 
 
 class _Pair(Dataset):
@@ -128,14 +131,15 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
 
     1. the disparity range from the data (:func:`lsn.disparity_range.choose_range`: the
        Lidar's robust maximum, or SGBM's without a Lidar; nothing is clipped silently);
-    2. the classical matcher (left-right checked SGBM) on the pair;
+    2. the classical matcher on the pair (census + SGM, :mod:`lsn.classical.census_sgm`,
+       its cost guided by the Lidar, both views left-right checked);
     3. the network (the shipped lite weights) on the pair and the Lidar; without a Lidar it
        takes the classical disparities as its hints instead;
-    4. the confidence-aware merge (:func:`lsn.confidence_merge.confidence_merge`): SGBM
-       where it is valid and explains the images better than the network, the network
-       elsewhere where SGBM is valid; where SGBM is not, the network when there is a Lidar
-       and the network is sure of itself (:mod:`lsn.confidence`), else SGBM's background
-       fill.
+    4. the confidence-aware merge (:func:`lsn.confidence_merge.confidence_merge`): the
+       classical disparity where it is valid and explains the images better than the
+       network, the network elsewhere where it is valid; where it is not, the network when
+       there is a Lidar and the network is sure of itself (:mod:`lsn.confidence`), else the
+       classical background fill.
 
     The caller's random state (Python, NumPy, torch, CUDA) is left as it was.
 
@@ -163,7 +167,8 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
         max_disparity: the range searched, px of the input: ``"auto"`` (from the data), a
             number (a warning when the Lidar needs more), or None (the network's own).
         classical: the classical matcher to merge with: a :data:`lsn.CLASSICAL` name, spec
-            or dict (``"sgbm"``), or None (the network's disparity alone).
+            or dict (``"census-sgm"``, guided by the Lidar; ``"sgbm"``), or None (the
+            network's disparity alone).
         device: torch device for a network built here; None: cuda when available, else cpu.
         bf16: run the network under bfloat16 autocast (:func:`lsn.predict`).
         clean_lidar: the network's prediction takes the Lidar after a Verify pass
@@ -206,9 +211,11 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             model, pretrained=pretrained).to(dev)
         chosen = working_range(net, images, lidars, max_disparity, predict_scale)
         pair = [to_uint8(x) for x in images]
-        found = None if matcher is None else matcher(pair[0], pair[1], chosen.max_disparity)
+        guide = None if lidars[0] is None else lidars[0][0, 0].cpu().numpy()
+        found = None if matcher is None else match(matcher, pair[0], pair[1],
+                                                   chosen.max_disparity, guide)
         hints = lidars
-        if lidars[0] is None and found is not None:  # stereo only: SGBM's disparities as hints
+        if lidars[0] is None and found is not None:  # stereo only: the classical disparities as hints
             hints = [torch.from_numpy(found.disparity)[None, None], None]
             hints[1] = right_lidar_from_left(hints[0])
         records: list[dict[str, Any]] = []

@@ -3,14 +3,16 @@
 
 Baselines, priors and proxy labels for the network (:class:`lsn.losses.ProxyLoss`) come
 from them. A matcher is called as ``matcher(left, right, max_disparity)`` on NumPy images
-and returns a :class:`ClassicalDisparity` of the left view.
+and returns a :class:`ClassicalDisparity` of the left view; one whose ``takes_lidar`` is
+True also takes ``lidar_left=`` (an (H, W) disparity map, px, 0 = no point) and is guided by
+it (:func:`match` calls either kind).
 """
 
-from lsn.classical.base import ClassicalDisparity, both_views
+from lsn.classical.base import ClassicalDisparity, both_views, match
 from lsn.classical.census_sgm import CensusSGM, CensusSGMSpec
 from lsn.classical.sgbm import SGBM, SGBMSpec, num_disparities, sgbm_pair
 
 # the function ``sgbm`` stays in its module (``from lsn.classical.sgbm import sgbm``), so that
 # ``lsn.classical.sgbm`` is the module, not a function that shadows it
-__all__ = ["CensusSGM", "CensusSGMSpec", "ClassicalDisparity", "SGBM", "SGBMSpec", "both_views", "num_disparities",
-           "sgbm_pair"]
+__all__ = ["CensusSGM", "CensusSGMSpec", "ClassicalDisparity", "SGBM", "SGBMSpec", "both_views", "match",
+           "num_disparities", "sgbm_pair"]

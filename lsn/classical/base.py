@@ -32,6 +32,16 @@ class ClassicalDisparity:
             self.disparity, self.confidence, self.valid)))
 
 
+def match(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity: float,
+          lidar_left: np.ndarray | None = None) -> ClassicalDisparity:
+    """The left view's disparity by ``matcher``, guided by ``lidar_left`` ((H, W) px, 0 = no
+    point) where the matcher takes a Lidar (its ``takes_lidar`` is True, as census-sgm's);
+    a matcher that does not is called on the pair alone."""
+    if lidar_left is not None and getattr(matcher, "takes_lidar", False):
+        return matcher(left, right, max_disparity, lidar_left=lidar_left)
+    return matcher(left, right, max_disparity)
+
+
 def both_views(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity: float
                ) -> tuple[ClassicalDisparity, ClassicalDisparity]:
     """The left and the right view's disparities from ``matcher``.

@@ -22,7 +22,9 @@ and no loop over pixels, only over the scan line:
 4. **Both views from one aggregation.** Winner-take-all on ``S`` gives the left view; the
    right view's volume is the same one read along the match, ``S_R(x, d) = S(x + d, d)``
    (columns where ``x + d`` leaves the image are never chosen). Each winner is refined by a
-   parabola through its two neighbours' costs (sub-pixel, within +-0.5 px).
+   parabola through its two neighbours' costs (sub-pixel, within +-0.5 px); a winner at
+   either end of the range (0 or D - 1, where the true minimum may lie beyond it, and 0 would
+   read as "no value") is invalid.
 5. **Speckle filter** (OpenCV's ``filterSpeckles``: connected regions of at most
    ``speckle_window`` pixels whose neighbours differ by at most ``speckle_range`` px are
    removed) and the **left-right check** ``|d_L(x) - d_R(x - d_L)| <= lr_tolerance``.
@@ -72,10 +74,10 @@ class CensusSGMSpec(Spec):
     census_height: int = Field(7, ge=1, le=15, description="census window rows, px (odd)")
     census_width: int = Field(9, ge=1, le=15, description="census window columns, px (odd); "
                               "at most 63 neighbours in all")
-    paths: Literal[4, 8] = Field(8, description="aggregation paths: 4 (rows and columns) or "
+    paths: Literal[4, 8] = Field(4, description="aggregation paths: 4 (rows and columns) or "
                                  "8 (and the diagonals)")
-    p1: float = Field(0.3, gt=0, description="penalty of a 1 px disparity change")
-    p2: float = Field(1.5, gt=0, description="penalty of a larger change (> p1)")
+    p1: float = Field(0.25, gt=0, description="penalty of a 1 px disparity change")
+    p2: float = Field(1.0, gt=0, description="penalty of a larger change (> p1)")
     guidance_k: float = Field(1.0, ge=0, le=16, description="height k of the Lidar's "
                               "guidance, 1 - exp(-(d - h)^2 / 2 c^2) times k; 0 = off")
     guidance_c: float = Field(1.0, gt=0, description="width c of the guidance, px")
@@ -111,9 +113,11 @@ class CensusSGM:
     """
 
     Spec = CensusSGMSpec
+    takes_lidar = True
+    """Called with ``lidar_left=`` by :func:`lsn.classical.base.match` (and so by lsn.fuse)."""
 
-    def __init__(self, census_height: int = 7, census_width: int = 9, paths: int = 8,
-                 p1: float = 0.3, p2: float = 1.5, guidance_k: float = 1.0,
+    def __init__(self, census_height: int = 7, census_width: int = 9, paths: int = 4,
+                 p1: float = 0.25, p2: float = 1.0, guidance_k: float = 1.0,
                  guidance_c: float = 1.0, lr_check: bool = True, lr_tolerance: float = 1.0,
                  speckle_window: int = 100, speckle_range: float = 2.0,
                  device: str | None = None):
@@ -127,13 +131,19 @@ class CensusSGM:
     def __call__(self, left: np.ndarray, right: np.ndarray, max_disparity: float,
                  lidar_left: np.ndarray | None = None) -> ClassicalDisparity:
         """The left view's disparity; see :func:`census_sgm`."""
-        return self.pair(left, right, max_disparity, lidar_left)[0]
+        return self._views(left, right, max_disparity, lidar_left, both=False)[0]
 
     def pair(self, left: np.ndarray, right: np.ndarray, max_disparity: float,
              lidar_left: np.ndarray | None = None
              ) -> tuple[ClassicalDisparity, ClassicalDisparity]:
         """Both views' disparities (left, right) from one aggregation, each checked against
         the other (with ``lr_check``)."""
+        return self._views(left, right, max_disparity, lidar_left, both=True)
+
+    def _views(self, left: np.ndarray, right: np.ndarray, max_disparity: float,
+               lidar_left: np.ndarray | None, both: bool) -> list[ClassicalDisparity]:
+        """The left view, and the right one in full when ``both`` (else only its disparity,
+        for the left-right check)."""
         s = self.spec
         left, right = pair_inputs(left, right)
         count = disparity_count(max_disparity, left.shape[1])
@@ -157,12 +167,14 @@ class CensusSGM:
             # the cost's memory is the winners' workspace (it holds at least H W D cells)
             scratch = cost.as_strided((h, w, count), (w * count, count, 1), 0)
             views = [winner(padded[:, :w], scratch),
-                     winner(scratch.copy_(right_view(padded, w)), scratch)]
+                     winner(scratch.copy_(right_view(padded, w)), scratch) if both else
+                     winner(right_view(padded, w))]
         d_left, d_right = [_speckles(d.cpu().numpy(), s.speckle_window, s.speckle_range)
                            for d, _ in views]
-        c_left, c_right = [c.cpu().numpy() for _, c in views]
-        return (self._result(d_left, d_right, c_left, "left"),
-                self._result(d_right, d_left, c_right, "right"))
+        out = [self._result(d_left, d_right, views[0][1].cpu().numpy(), "left")]
+        if both:
+            out.append(self._result(d_right, d_left, views[1][1].cpu().numpy(), "right"))
+        return out
 
     def _result(self, own: np.ndarray, other: np.ndarray, confidence: np.ndarray, side: str
                 ) -> ClassicalDisparity:
@@ -360,36 +372,42 @@ def right_view(padded: Tensor, width: int) -> Tensor:
     return padded.as_strided((h, width, count), (padded.stride(0), count, count + 1))
 
 
-def winner(total: Tensor, scratch: Tensor) -> tuple[Tensor, Tensor]:
+def winner(total: Tensor, scratch: Tensor | None = None) -> tuple[Tensor, Tensor | None]:
     """Winner-take-all with a parabola's sub-pixel offset, and the confidence
     ``1 - S_1 / S_2``.
 
     Args:
-        total: (H, W, D) int16 aggregated costs (INT16_MAX: not matchable).
-        scratch: (H, W, D) int16 workspace (may be ``total`` itself, which is then
-            overwritten).
+        total: (H, W, D) int16 aggregated costs (INT16_MAX: not matchable); may be a
+            strided view.
+        scratch: (H, W, D) int16 workspace for the confidence (may be ``total`` itself,
+            which is then overwritten); None: no confidence.
 
     Returns:
         (H, W) float32 disparity, px (NaN where nothing was matchable), and (H, W) float32
-        confidence in [0, 1].
+        confidence in [0, 1] (None without ``scratch``).
     """
     count = total.shape[-1]
-    if scratch is not total:
-        scratch.copy_(total)
-    best, index = scratch.min(-1)
+    if scratch is not None and scratch is not total:
+        total = scratch.copy_(total)
+    best, index = total.min(-1)
     at = index[..., None]
-    low = scratch.gather(-1, (at - 1).clamp_min(0))[..., 0].float()
-    high = scratch.gather(-1, (at + 1).clamp_max(count - 1))[..., 0].float()
+    low = total.gather(-1, (at - 1).clamp_min(0))[..., 0].float()
+    high = total.gather(-1, (at + 1).clamp_max(count - 1))[..., 0].float()
     centre = best.float()
     curve = low - 2 * centre + high
     inner = (index > 0) & (index < count - 1) & (curve > 0)
     offset = torch.where(inner, (low - high) / (2 * curve.clamp_min(1e-6)), 0.0)
     disparity = index.float() + offset.clamp(-0.5, 0.5)
+    # a winner at either end of the range may be a minimum beyond it (and 0 reads as "no
+    # value" in a disparity map): not kept
+    ends = (index == 0) | (index == count - 1) | (best == INT16_MAX)
+    disparity = torch.where(ends, float("nan"), disparity)
+    if scratch is None:
+        return disparity, None
     # S_2: the best cost more than 1 px from the winner
     near = (at + torch.tensor([-1, 0, 1], device=total.device)).clamp(0, count - 1)
-    second = scratch.scatter_(-1, near, INT16_MAX).amin(-1).float()
+    second = total.scatter_(-1, near, INT16_MAX).amin(-1).float()
     confidence = torch.where(second > 0, 1 - centre / second.clamp_min(1), 0.0).clamp(0, 1)
-    disparity = torch.where(best < INT16_MAX, disparity, float("nan"))
     return disparity, confidence
 
 

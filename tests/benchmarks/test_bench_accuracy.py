@@ -4,12 +4,16 @@ its timings)."""
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
+
 
 BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_accuracy.py"
 
 
 def load_bench():
+    if str(BENCH.parent) not in sys.path:  # its helpers sit beside it (vpp.py)
+        sys.path.insert(0, str(BENCH.parent))
     spec = importlib.util.spec_from_file_location("bench_accuracy", BENCH)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -26,8 +30,7 @@ def test_the_table_has_every_row_and_column_for_each_scene_and_the_mean(tmp_path
     header = text.splitlines()[0]
     for column in bench.COLUMNS + bench.LIDAR_COLUMNS:
         assert f" {column} |" in header
-    rows = ("nearest fill", "SGBM", "SGBM, left-right checked", "SGBM + Lidar fill",
-            "lsn stereo-only", "lsn network", "lsn.fuse")
+    rows = bench.CLASSICAL_ROWS + ("lsn stereo-only", "lsn network", "lsn.fuse")
     lines = text.splitlines()
     for scene in ("synthetic/0", "synthetic/1", "**mean of 2**"):
         found = [line.split(" | ")[1] for line in lines if line.startswith(f"| {scene} |")]

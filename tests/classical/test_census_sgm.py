@@ -132,6 +132,7 @@ def test_winner_refines_by_a_parabola_and_rates_the_second_minimum():
     # costs 10, 4, 6 around disparity 2 of 6: parabola offset (10 - 6) / (2 (10 - 8 + 6))
     total = torch.tensor([[[40, 10, 4, 6, 30, 20]]], dtype=torch.int16)
     disparity, confidence = winner(total, torch.empty_like(total))
+    assert winner(total)[0].item() == disparity.item() and winner(total)[1] is None
     assert disparity.item() == pytest.approx(2 + 4 / 16)
     # the best cost more than 1 px away is 20 (disparity 5): 1 - 4 / 20
     assert confidence.item() == pytest.approx(0.8)
@@ -180,7 +181,9 @@ def test_guidance_moves_a_textureless_region_to_the_hinted_disparity():
     right[:, 18:74] = 128
     lidar = np.zeros(left.shape, np.float32)
     lidar[2::2, 32:74:3] = 9.0
-    options = {"speckle_window": 0, "lr_check": False}
+    # a hint (k = 2) outweighs the penalty of a jump (P2 = 1) that takes a path to it; the
+    # diagonal paths carry it to the rows between the hints
+    options = {"speckle_window": 0, "lr_check": False, "guidance_k": 2.0, "paths": 8}
     plain = CensusSGM(**options)(left, right, 20)
     guided = CensusSGM(**options)(left, right, 20, lidar)
     region = (slice(6, 34), slice(36, 68))

@@ -1,5 +1,5 @@
 """``lsn demo``: the main job end to end on the real pair at half size, and what it shows:
-the fusion beats the Lidar interpolated alone (and should beat stereo alone)."""
+the fusion beats the Lidar interpolated alone, stereo alone and every classical pipeline."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def test_demo_lidar_is_sparse_noisy_and_reproducible():
 
 
 # The rows of lsn/demo.py that the claim of the demo compares.
-FUSION, INTERPOLATION, STEREO = "fusion (lsn.fuse)", "Lidar interpolation", "stereo only (lsn)"
+FUSION, INTERPOLATION = "fusion (lsn.fuse)", "Lidar interpolation"
 
 
 @pytest.fixture(scope="module")
@@ -69,9 +69,10 @@ def test_fast_demo_prints_the_table_and_writes_its_pictures(demo):
                 "fusion"):
         assert row in stdout
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics["rows"]) == {"input Lidar", "Lidar interpolation", "SGBM",
-                                    "SGBM, left-right checked", "SGBM + Lidar fill", "stereo only (lsn)", "fusion network",
-                                    "fusion (lsn.fuse)", "fusion at the Lidar's pixels"}
+    assert set(metrics["rows"]) == {
+        "input Lidar", "Lidar interpolation", "SGBM", "SGBM, left-right checked",
+        "SGBM + Lidar fill", "census SGM", "census SGM guided + Lidar fill", "stereo only (lsn)",
+        "fusion network", "fusion (lsn.fuse)", "fusion at the Lidar's pixels"}
     lidar, on_lidar = metrics["rows"]["input Lidar"], metrics["rows"]["fusion at the Lidar's pixels"]
     assert on_lidar["density"] == pytest.approx(lidar["density"])  # the same pixels judged
     height, width = metrics["notes"]["size"]
@@ -90,14 +91,14 @@ def test_fusion_beats_lidar_interpolation_on_bad3(bad3):
     assert bad3[FUSION] < 0.5 * bad3[INTERPOLATION], bad3
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "on the real pair at half size (lsn demo --fast --steps 0, seed 0) fusion (lsn.fuse) has "
-    "bad-3 0.0657 against 0.0636 for stereo only (lsn): the Lidar does not help there. At "
-    "full size (the README's run) fusion wins with the Lidar drawn with seeds 0, 1 and 2 "
-    "(0.0613, 0.0635, 0.0638 against 0.0647)"))
-def test_fusion_beats_stereo_only_on_bad3(bad3):
-    """The Lidar helps: fusing it beats the same pipeline without it."""
-    assert bad3[FUSION] < bad3[STEREO], bad3
+def test_fusion_beats_every_other_dense_row_on_bad3(bad3):
+    """The demo's claim: the fusion beats stereo alone, the Lidar alone and every classical
+    pipeline, the census SGM guided by the same Lidar included (half size, seed 0: fusion
+    0.057, census SGM 0.060, stereo only 0.060, guided census SGM + Lidar fill 0.073)."""
+    dense = [row for row in bad3 if row not in (FUSION, "input Lidar",
+                                                 "fusion at the Lidar's pixels")]
+    assert len(dense) == 8
+    assert all(bad3[FUSION] < bad3[row] for row in dense), bad3
 
 
 def test_fast_and_default_demo_options(run_lsn, monkeypatch, tmp_path):

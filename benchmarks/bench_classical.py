@@ -1,0 +1,147 @@
+"""Speed of the classical matchers: census SGM (lsn.classical.census_sgm) against OpenCV SGBM.
+
+On a KITTI frame (the shared ``kitti_object/training`` frame 000000 with its real scan
+projected as the guidance, 375 x 1242, 192 disparities) it times, in one process:
+
+- OpenCV SGBM on the grey pair (3-way, block 5: the usual KITTI baseline), once per run;
+- ``census-sgm`` with guidance, 4 and 8 paths, the whole call (both views, checks), and
+  stage by stage for the default (census, cost volume, guidance, aggregation, both winners);
+
+each the median of ``--repeats`` runs after a warm-up, with the ratio to SGBM's median, and
+the process's peak resident memory after each configuration (its growth is what the
+matcher took at most). Without the shared data a synthetic textured pair of that size
+stands in.
+
+    python benchmarks/bench_classical.py --threads 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from lsn.classical import census_sgm as csgm
+from lsn.classical.census_sgm import CensusSGM
+
+
+def kitti_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """(left, right, lidar, what): the shared KITTI frame with its scan, or a synthetic pair."""
+    from lsn.data import sample_data_dir
+
+    root = sample_data_dir()
+    frame = None if root is None else Path(root) / "kitti_object" / "training"
+    if frame is None or not (frame / "velodyne" / "000000.bin").exists():
+        rng = np.random.default_rng(0)
+        base = (rng.random((375, 1242 + 40, 3)) * 255).astype(np.uint8)
+        lidar = np.where(rng.random((375, 1242)) < 0.05, 40.0, 0.0).astype(np.float32)
+        return base[:, :1242], base[:, 40:], lidar, "synthetic 375x1242 pair, shift 40 px"
+    from lsn.data import read_calibration
+    from lsn.inputs import lidar_maps_from_points
+    from lsn.io import read_image, read_points
+
+    left = read_image(frame / "image_2" / "000000.png")
+    right = read_image(frame / "image_3" / "000000.png")
+    calib = read_calibration(frame / "calib" / "000000.txt")
+    lidar, _ = lidar_maps_from_points(read_points(frame / "velodyne" / "000000.bin"), calib,
+                                      left.shape[:2])
+    lidar = lidar[0, 0].numpy() if isinstance(lidar, torch.Tensor) else np.asarray(lidar)
+    return left, right, lidar, "KITTI object 000000 with its real scan"
+
+
+def median_seconds(call: Callable[[], object], repeats: int) -> float:
+    call()  # warm-up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def stages(matcher: CensusSGM, left: np.ndarray, right: np.ndarray, lidar: np.ndarray,
+           count: int) -> dict[str, float]:
+    """Seconds of each stage of one call (the same work as ``matcher.pair``)."""
+    s = matcher.spec
+    unit = csgm.cost_units(csgm.census_bits(s.census_height, s.census_width), s.paths,
+                           s.guidance_k, s.p2)
+    out: dict[str, float] = {}
+    start = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal start
+        now = time.perf_counter()
+        out[name] = now - start
+        start = now
+
+    with torch.inference_mode():
+        grey = [torch.from_numpy(csgm._grey(x)) for x in (left, right)]
+        signs = [csgm.census(g, s.census_height, s.census_width) for g in grey]
+        lap("census")
+        cost = csgm.census_cost(*signs, count, unit)
+        lap("cost volume")
+        csgm.guide(cost, torch.from_numpy(lidar), s.guidance_k * unit, s.guidance_c)
+        lap("guidance")
+        h, w = grey[0].shape
+        padded = torch.full((h, w + count, count), csgm.INT16_MAX, dtype=torch.int16)
+        csgm.aggregate(cost, round(s.p1 * unit), round(s.p2 * unit), s.paths,
+                       out=padded[:, :w])
+        lap("aggregation")
+        scratch = cost.as_strided((h, w, count), (w * count, count, 1), 0)
+        csgm.winner(padded[:, :w], scratch)
+        csgm.winner(scratch.copy_(csgm.right_view(padded, w)), scratch)
+        lap("both winners")
+    return out
+
+
+def main(argv: list[str] | None = None) -> str:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--max-disparity", type=int, default=191)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    import cv2
+
+    cv2.setNumThreads(args.threads)
+    left, right, lidar, what = kitti_frame()
+    grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in (left, right)]
+    sgbm = cv2.StereoSGBM_create(0, 16 * -(-(args.max_disparity + 1) // 16), 5, 600, 2400, 1,
+                                 0, 10, 100, 2, cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    base_mb = peak_mb()
+    reference = median_seconds(lambda: sgbm.compute(*grey), args.repeats)
+    lines = [f"{what}, {left.shape[0]}x{left.shape[1]}, disparities 0-{args.max_disparity}, "
+             f"{args.threads} threads, median of {args.repeats}", "",
+             "| matcher | seconds | x OpenCV SGBM | peak RSS, MB |", "| --- | --- | --- | --- |",
+             f"| OpenCV SGBM (grey, 3-way) | {reference:.3f} | 1.0 | {peak_mb():.0f} |"]
+    for paths in (4, 8):
+        matcher = CensusSGM(paths=paths)
+        seconds = median_seconds(lambda: matcher.pair(left, right, args.max_disparity, lidar),
+                                 args.repeats)
+        lines.append(f"| census-sgm, {paths} paths, guided, both views | {seconds:.3f} | "
+                     f"{seconds / reference:.1f} | {peak_mb():.0f} |")
+    default = CensusSGM()
+    lines += ["", f"Stages of the default census-sgm ({default.spec.paths} paths), one call:", "",
+              "| stage | seconds |", "| --- | --- |"]
+    count = csgm.disparity_count(args.max_disparity, left.shape[1])
+    for name, seconds in stages(default, left, right, lidar, count).items():
+        lines.append(f"| {name} | {seconds:.3f} |")
+    lines.append(f"\n(process peak RSS before the matchers: {base_mb:.0f} MB)")
+    text = "\n".join(lines)
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    main()
