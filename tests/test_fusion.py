@@ -193,3 +193,21 @@ def test_clean_lidar_and_bf16_reach_the_network(pair):
         assert np.array_equal(got, want), options
     plain = lsn.predict(net, left, right, noisy, clean_lidar=False)
     assert not torch.equal(plain, lsn.predict(net, left, right, noisy, clean_lidar=True))
+
+
+def test_the_classical_partner_is_census_sgm_guided_by_the_lidar(pair):
+    """By default fuse merges with census-sgm called on the pair and the Lidar, over the
+    range it chose; an SGBM partner takes no Lidar."""
+    from lsn.classical.census_sgm import census_sgm
+
+    left, right, lidar = pair
+    result = lsn.fuse(left, right, lidar, return_details=True, **KW)
+    want = census_sgm(left, right, result.range.max_disparity, lidar_left=lidar)
+    np.testing.assert_array_equal(result.classical.disparity, want.disparity)
+    plain = census_sgm(left, right, result.range.max_disparity)
+    assert not np.array_equal(want.disparity, plain.disparity)  # the Lidar guided it
+    sgbm = lsn.fuse(left, right, lidar, return_details=True, classical="sgbm", **KW)
+    from lsn.classical.sgbm import sgbm as opencv_sgbm
+
+    np.testing.assert_array_equal(sgbm.classical.disparity,
+                                  opencv_sgbm(left, right, result.range.max_disparity).disparity)

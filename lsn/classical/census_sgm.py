@@ -7,10 +7,11 @@ and no loop over pixels, only over the scan line:
 
 1. **Census cost.** Each pixel of the grey image gets a ``census_height x census_width``
    census: one bit per neighbour, set where the neighbour is darker than the centre (the
-   centre itself is left out; at most 63 bits, packed in an int64). The matching cost of
-   left pixel ``x`` at disparity ``d`` is the Hamming distance of the census at ``x`` in the
-   left image and ``x - d`` in the right one, divided by the number of bits: a cost
-   ``C(p, d)`` in [0, 1]. Where ``x - d`` leaves the right image the cost is 1.
+   centre itself is left out; at most 63 bits). The matching cost of left pixel ``x`` at
+   disparity ``d`` is the Hamming distance of the census at ``x`` in the left image and
+   ``x - d`` in the right one, divided by the number of bits: a cost ``C(p, d)`` in [0, 1].
+   Where ``x - d`` leaves the right image the cost is 1. The distances of a whole row are
+   one banded matrix product of the censuses as +-1 vectors (:func:`census_cost`).
 2. **Guidance by the Lidar** (Poggi et al., CVPR 2019, "Guided Stereo Matching", in the
    form written for a cost): at each Lidar pixel with disparity ``h`` (px),
    ``C(p, d) += k (1 - exp(-(d - h)^2 / (2 c^2)))`` before aggregation, so that SGM spreads
@@ -34,9 +35,10 @@ and no loop over pixels, only over the scan line:
 
 The cost, the penalties and the guidance are fixed-point: one unit of cost is
 :func:`cost_units` int16 steps, as many as the sum over the paths can hold without overflow
-(each ``L_r`` is at most ``C + P2``). Memory: ``H W D`` int16 cells for the cost, as many for
-the aggregate (and the right view reads it in place), a KITTI frame at 192 disparities
-about 0.4 GB; the census volume is built in strips of rows.
+(each ``L_r`` is at most ``C + P2``). Memory: ``H W D`` int16 cells for the cost (reused
+as the winners' workspace), as many for the aggregate (the right view reads it in place):
+a KITTI frame at 192 disparities about 0.4 GB, and the censuses as float32 signs, 62 x 4
+bytes a pixel per view (0.23 GB) while the cost is built.
 
 Example:
     >>> rng = np.random.default_rng(0)

@@ -1,8 +1,9 @@
 """``lsn infer``: dense disparity for a stereo pair or a folder of pairs, with optional Lidar.
 
 Each frame goes through :func:`lsn.fuse`, the library's main entry point: the network (the
-one ``--model`` / ``--checkpoint`` load) merged with a left-right checked SGBM where SGBM
-is sure (``--classical none``: the network alone). A raw scan (``--lidar scan.bin`` with
+one ``--model`` / ``--checkpoint`` load) merged with a census SGM guided by the same Lidar
+where that is sure (``--classical sgbm``: OpenCV's SGBM instead; ``none``: the network
+alone). A raw scan (``--lidar scan.bin`` with
 ``--calib``) is handed to it as points with the calibration, which projects them into both
 views; a Lidar disparity PNG is used as it is.
 
@@ -141,10 +142,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--color-max", type=float, default=None,
                         help="disparity shown with the last colour of the previews (default: "
                         "each map's largest)")
-    parser.add_argument("--classical", choices=("sgbm", "none"), default="sgbm",
-                        help="the classical matcher lsn.fuse merges the network with: 'sgbm' "
-                        "(default: a left-right checked SGBM, kept where it is sure) or "
-                        "'none' (the network alone)")
+    parser.add_argument("--classical", choices=("census-sgm", "sgbm", "none"),
+                        default="census-sgm",
+                        help="the classical matcher lsn.fuse merges the network with: "
+                        "'census-sgm' (default: census + SGM guided by the Lidar, kept where "
+                        "it is sure), 'sgbm' (OpenCV's SGBM, left-right checked) or 'none' "
+                        "(the network alone)")
     parser.add_argument("--min-confidence", type=float, default=0.0, metavar="C",
                         help="pixels whose confidence (0..1, OUT/confidence/) is below C are "
                         "written as no value: 0 in the disparity and depth PNGs, black in the "

@@ -227,14 +227,15 @@ def test_confidence_png_and_min_confidence(run_lsn, model_args, small_pair, tmp_
 
 
 def test_classical_none_is_the_network_alone(run_lsn, model_args, small_pair, tmp_path):
-    for classical in ("none", "sgbm"):
+    for classical in ("none", "sgbm", "census-sgm"):
         code, _, err = run_lsn("infer", *small_pair, "--classical", classical,
                                "--out", tmp_path / classical, *model_args)
         assert code == 0, err
-    none = read_raw_image(tmp_path / "none" / "disparity" / "left.png")
-    sgbm = read_raw_image(tmp_path / "sgbm" / "disparity" / "left.png")
+    none, sgbm, census = (read_raw_image(tmp_path / c / "disparity" / "left.png")
+                          for c in ("none", "sgbm", "census-sgm"))
     assert (none > 0).mean() > 0.98
-    assert not np.array_equal(none, sgbm)
+    assert not np.array_equal(none, sgbm) and not np.array_equal(none, census)
+    assert not np.array_equal(sgbm, census)
 
 
 def test_pointcloud_with_focal_and_baseline(run_lsn, model_args, small_pair, tmp_path):
