@@ -3,6 +3,7 @@ disagreement, and the right view of a matcher that gives the left."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,6 +58,20 @@ def both_views(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity:
     mirrored = matcher(np.ascontiguousarray(right[:, ::-1]),
                        np.ascontiguousarray(left[:, ::-1]), max_disparity)
     return matcher(left, right, max_disparity), mirrored.mirrored()
+
+
+def search_range(max_disparity: object) -> float:
+    """``max_disparity`` checked: a positive finite number of px.
+
+    Raises:
+        TypeError: not a number. ValueError: not positive and finite.
+    """
+    if isinstance(max_disparity, bool) or not isinstance(max_disparity, (int, float, np.number)):
+        raise InputTypeError(f"max_disparity: expected a number of px, got "
+                             f"{type(max_disparity).__name__}")
+    if not (math.isfinite(max_disparity) and max_disparity > 0):
+        raise InputError(f"max_disparity: expected a positive number of px, got {max_disparity}")
+    return float(max_disparity)
 
 
 def pair_inputs(left: object, right: object) -> tuple[np.ndarray, np.ndarray]:

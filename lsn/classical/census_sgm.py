@@ -58,7 +58,7 @@ import torch
 from pydantic import Field, model_validator
 from torch import Tensor
 
-from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs
+from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs, search_range
 from lsn.errors import InputError
 from lsn.registries import CLASSICAL
 from lsn.spec import Spec, validate
@@ -218,15 +218,11 @@ def disparity_count(max_disparity: float, width: int) -> int:
     """The number of disparities searched, ``ceil(max_disparity) + 1`` (0 px included).
 
     Raises:
-        ValueError: ``max_disparity`` not a positive finite number, or not narrower than the
-            image (``width`` px).
+        TypeError: ``max_disparity`` not a number.
+        ValueError: not a positive finite number, or not narrower than the image (``width``
+            px).
     """
-    if isinstance(max_disparity, bool) or not isinstance(max_disparity, (int, float, np.number)):
-        raise InputError(f"max_disparity: expected a number of px, got "
-                         f"{type(max_disparity).__name__}")
-    if not (math.isfinite(max_disparity) and max_disparity > 0):
-        raise InputError(f"max_disparity: expected a positive number of px, got {max_disparity}")
-    count = math.ceil(float(max_disparity)) + 1
+    count = math.ceil(search_range(max_disparity)) + 1
     if count > width:
         raise InputError(f"max_disparity: expected a range narrower than the image's width "
                          f"({width} px), got {max_disparity}")
@@ -315,14 +311,14 @@ def guide(cost: Tensor, lidar: Tensor, height: float, width: float) -> None:
 
 
 def _step(prev: Tensor, cost: Tensor, p1: int, p2: int, out: Tensor, near: Tensor) -> None:
-    """One step of the SGM recurrence along a path: ``prev`` (N, D) the previous pixels'
-    ``L_r``, ``cost`` (N, D) these pixels' ``C``; their ``L_r`` is written to ``out``
+    """One step of the SGM recurrence along paths: ``prev`` (..., D) the previous pixels'
+    ``L_r``, ``cost`` (..., D) these pixels' ``C``; their ``L_r`` is written to ``out``
     (``near`` is scratch of that shape)."""
     least = prev.amin(-1, keepdim=True)
     torch.minimum(prev, least + p2, out=out)
     torch.add(prev, p1, out=near)
-    torch.minimum(out[:, 1:], near[:, :-1], out=out[:, 1:])
-    torch.minimum(out[:, :-1], near[:, 1:], out=out[:, :-1])
+    torch.minimum(out[..., 1:], near[..., :-1], out=out[..., 1:])
+    torch.minimum(out[..., :-1], near[..., 1:], out=out[..., :-1])
     out -= least
     out += cost
 
@@ -332,31 +328,31 @@ def aggregate(cost: Tensor, p1: int, p2: int, paths: int, out: Tensor | None = N
     """``S(p, d) = sum_r L_r(p, d)`` over 4 or 8 paths (module docstring): (H, W, D) int16,
     written to ``out`` when given (an (H, W, D) int16 tensor, e.g. a view of a larger one).
 
-    The horizontal paths step along the columns (all rows at once), the others along the
-    rows (all columns at once). Each path keeps two buffers, the previous and the current
-    pixels' ``L_r``; a row path's buffer has a column of zeros on either side, which a
-    diagonal path reads as the neighbour of a border pixel (a path that starts there has
-    ``L_r = C``, as at any border).
+    Two opposite paths step together: the horizontal ones along the columns (all rows at
+    once: column ``i`` and ``W - 1 - i`` at step ``i``), the others along the rows (all
+    columns at once). Each pair keeps two buffers, the previous and the current pixels'
+    ``L_r``; a row path's buffer has a column of zeros on either side, which a diagonal path
+    reads as the neighbour of a border pixel (a path that starts there has ``L_r = C``, as
+    at any border).
     """
     h, w, count = cost.shape
     total = torch.zeros_like(cost) if out is None else out.zero_()
     options = {"dtype": cost.dtype, "device": cost.device}
-    for columns in (range(w), range(w - 1, -1, -1)):  # left to right, right to left
-        buffers = [torch.zeros(h, count, **options) for _ in range(2)]
-        near = torch.empty(h, count, **options)
-        for i, x in enumerate(columns):
-            prev, current = buffers[i % 2], buffers[1 - i % 2]
-            _step(prev, cost[:, x], p1, p2, current, near)
-            total[:, x] += current
-    near = torch.empty(w, count, **options)
-    for rows in (range(h), range(h - 1, -1, -1)):  # top to bottom, bottom to top
-        for shift in (0, 1, -1) if paths == 8 else (0,):  # from the previous row's x - shift
-            buffers = [torch.zeros(w + 2, count, **options) for _ in range(2)]
-            for i, y in enumerate(rows):  # buffer column j holds pixel j - 1
-                prev = buffers[i % 2][1 - shift:1 - shift + w]
-                current = buffers[1 - i % 2][1:w + 1]
-                _step(prev, cost[y], p1, p2, current, near)
-                total[y] += current
+    for axis, length, across in ((1, w, h), (0, h, w)):  # columns, then rows
+        # a diagonal path reads the previous row's pixel x - shift
+        for shift in (0, 1, -1) if paths == 8 and axis == 0 else (0,):
+            pad = 1 if axis == 0 else 0
+            buffers = [torch.zeros(across + 2 * pad, 2, count, **options) for _ in range(2)]
+            near = torch.empty(across, 2, count, **options)
+            for i in range(length):
+                at = torch.tensor([i, length - 1 - i], device=cost.device)
+                here = cost.index_select(axis, at)  # (H, 2, D) or (2, W, D)
+                if axis == 0:
+                    here = here.transpose(0, 1)
+                prev = buffers[i % 2][pad - shift:pad - shift + across]
+                current = buffers[1 - i % 2][pad:pad + across]
+                _step(prev, here, p1, p2, current, near)
+                total.index_add_(axis, at, current if axis == 1 else current.transpose(0, 1))
     return total
 
 

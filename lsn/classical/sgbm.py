@@ -46,8 +46,8 @@ import numpy as np
 from pydantic import Field, model_validator
 from scipy import ndimage
 
-from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs
-from lsn.errors import InputError, InputTypeError
+from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs, search_range
+from lsn.errors import InputError
 from lsn.registries import CLASSICAL
 from lsn.spec import Spec, validate
 
@@ -211,12 +211,7 @@ def num_disparities(max_disparity: float, width: int | None = None) -> int:
         ValueError: ``max_disparity`` not a positive finite number, or (given ``width``) the
             rounded range not narrower than the image.
     """
-    if isinstance(max_disparity, bool) or not isinstance(max_disparity, (int, float, np.number)):
-        raise InputTypeError(f"max_disparity: expected a number of px, got "
-                        f"{type(max_disparity).__name__}")
-    if not (math.isfinite(max_disparity) and max_disparity > 0):
-        raise InputError(f"max_disparity: expected a positive number of px, got {max_disparity}")
-    n = DISP_SCALE * math.ceil(float(max_disparity) / DISP_SCALE)
+    n = DISP_SCALE * math.ceil(search_range(max_disparity) / DISP_SCALE)
     if width is not None and n >= width:
         raise InputError(f"max_disparity: expected a range narrower than the image's width "
                          f"({width} px) once rounded up to a multiple of 16, got "

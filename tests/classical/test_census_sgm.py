@@ -246,6 +246,8 @@ def test_bad_inputs_get_one_clear_error_each():
         matcher(left, right, 64)
     with pytest.raises(InputError, match="max_disparity: expected a positive"):
         matcher(left, right, float("nan"))
+    with pytest.raises(InputTypeError, match="max_disparity: expected a number of px, got str"):
+        matcher(left, right, "16")
     lidar = np.zeros(left.shape, np.float32)
     with pytest.raises(InputError, match=r"lidar_left: expected the images' size \(24, 64\)"):
         matcher(left, right, 16, lidar[:, :10])
