@@ -4,8 +4,10 @@ On a KITTI frame (the shared ``kitti_object/training`` frame 000000 with its rea
 projected as the guidance, 375 x 1242, 192 disparities) it times, in one process:
 
 - OpenCV SGBM on the grey pair (3-way, block 5: the usual KITTI baseline), once per run;
-- ``census-sgm`` with guidance, 4 and 8 paths, the whole call (both views, checks), and
-  stage by stage for the default (census, cost volume, guidance, aggregation, both winners);
+- ``census-sgm`` with guidance, 4 and 8 paths, the whole call: the left view (what
+  :func:`lsn.fuse` asks for; the right one is found too, for the check, without its
+  confidence) and both views, and stage by stage for the default (census, cost volume,
+  guidance, aggregation, both winners);
 
 each the median of ``--repeats`` runs after a warm-up, with the ratio to SGBM's median, and
 the process's peak resident memory after each configuration (its growth is what the
@@ -44,10 +46,10 @@ def kitti_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
         return base[:, :1242], base[:, 40:], lidar, "synthetic 375x1242 pair, shift 40 px"
     from lsn.data import read_calibration
     from lsn.inputs import lidar_maps_from_points
-    from lsn.io import read_image, read_points
+    from lsn.io import read_image, read_points, to_uint8
 
-    left = read_image(frame / "image_2" / "000000.png")
-    right = read_image(frame / "image_3" / "000000.png")
+    left, right = (to_uint8(read_image(frame / side / "000000.png"), side)
+                   for side in ("image_2", "image_3"))
     calib = read_calibration(frame / "calib" / "000000.txt")
     lidar, _ = lidar_maps_from_points(read_points(frame / "velodyne" / "000000.bin"), calib,
                                       left.shape[:2])
@@ -127,10 +129,11 @@ def main(argv: list[str] | None = None) -> str:
              f"| OpenCV SGBM (grey, 3-way) | {reference:.3f} | 1.0 | {peak_mb():.0f} |"]
     for paths in (4, 8):
         matcher = CensusSGM(paths=paths)
-        seconds = median_seconds(lambda: matcher.pair(left, right, args.max_disparity, lidar),
-                                 args.repeats)
-        lines.append(f"| census-sgm, {paths} paths, guided, both views | {seconds:.3f} | "
-                     f"{seconds / reference:.1f} | {peak_mb():.0f} |")
+        for name, call in (("left view (lsn.fuse's call)", matcher), ("both views", matcher.pair)):
+            seconds = median_seconds(lambda: call(left, right, args.max_disparity, lidar),
+                                     args.repeats)
+            lines.append(f"| census-sgm, {paths} paths, guided, {name} | {seconds:.3f} | "
+                         f"{seconds / reference:.1f} | {peak_mb():.0f} |")
     default = CensusSGM()
     lines += ["", f"Stages of the default census-sgm ({default.spec.paths} paths), one call:", "",
               "| stage | seconds |", "| --- | --- |"]

@@ -163,8 +163,9 @@ class CensusSGM:
                 guide(cost, torch.from_numpy(lidar).to(device), s.guidance_k * unit,
                       s.guidance_c)
             h, w = grey[0].shape
-            padded = torch.full((h, w + count, count), INT16_MAX, dtype=torch.int16,
-                                device=device)  # S, and the columns the right view reads past it
+            # S, and the columns the right view reads past it (aggregate zeroes the first w)
+            padded = torch.empty((h, w + count, count), dtype=torch.int16, device=device)
+            padded[:, w:] = INT16_MAX
             aggregate(cost, round(s.p1 * unit), round(s.p2 * unit), s.paths, out=padded[:, :w])
             # the cost's memory is the winners' workspace (it holds at least H W D cells)
             scratch = cost.as_strided((h, w, count), (w * count, count, 1), 0)
@@ -294,9 +295,10 @@ def census_cost(left: Tensor, right: Tensor, count: int, unit: int) -> Tensor:
         band = dots.as_strided((blocks, BLOCK, count), (BLOCK * span, span + 1, 1))
         cost[y] = band.flip(-1)
     cost = cost.view(h, blocks * BLOCK, count)[:, :w]
+    near = min(count, w)  # the columns x < count - 1 have disparities with x - d < 0
     outside = torch.arange(count, device=left.device)[None, :] > torch.arange(
-        w, device=left.device)[:, None]  # (W, D): x - d < 0
-    cost.masked_fill_(outside[None], unit)
+        near, device=left.device)[:, None]  # (x, d): x - d < 0
+    cost[:, :near].masked_fill_(outside[None], unit)
     return cost
 
 
@@ -328,31 +330,31 @@ def aggregate(cost: Tensor, p1: int, p2: int, paths: int, out: Tensor | None = N
     """``S(p, d) = sum_r L_r(p, d)`` over 4 or 8 paths (module docstring): (H, W, D) int16,
     written to ``out`` when given (an (H, W, D) int16 tensor, e.g. a view of a larger one).
 
-    Two opposite paths step together: the horizontal ones along the columns (all rows at
-    once: column ``i`` and ``W - 1 - i`` at step ``i``), the others along the rows (all
-    columns at once). Each pair keeps two buffers, the previous and the current pixels'
-    ``L_r``; a row path's buffer has a column of zeros on either side, which a diagonal path
-    reads as the neighbour of a border pixel (a path that starts there has ``L_r = C``, as
-    at any border).
+    Two opposite paths step together, their pixels stacked: the horizontal ones along the
+    columns (all rows at once: columns ``i`` and ``W - 1 - i`` at step ``i``), the others
+    along the rows (all columns at once). Each pair keeps two buffers, the previous and the
+    current pixels' ``L_r``; a row path's buffer has a column of zeros on either side, which
+    a diagonal path reads as the neighbour of a border pixel (a path that starts there has
+    ``L_r = C``, as at any border).
     """
     h, w, count = cost.shape
     total = torch.zeros_like(cost) if out is None else out.zero_()
     options = {"dtype": cost.dtype, "device": cost.device}
     for axis, length, across in ((1, w, h), (0, h, w)):  # columns, then rows
+        line = (lambda x, i: x[:, i]) if axis == 1 else (lambda x, i: x[i])
+        pad = 1 if axis == 0 else 0
         # a diagonal path reads the previous row's pixel x - shift
         for shift in (0, 1, -1) if paths == 8 and axis == 0 else (0,):
-            pad = 1 if axis == 0 else 0
             buffers = [torch.zeros(across + 2 * pad, 2, count, **options) for _ in range(2)]
             near = torch.empty(across, 2, count, **options)
             for i in range(length):
-                at = torch.tensor([i, length - 1 - i], device=cost.device)
-                here = cost.index_select(axis, at)  # (H, 2, D) or (2, W, D)
-                if axis == 0:
-                    here = here.transpose(0, 1)
+                j = length - 1 - i
+                here = torch.stack((line(cost, i), line(cost, j)), dim=1)
                 prev = buffers[i % 2][pad - shift:pad - shift + across]
                 current = buffers[1 - i % 2][pad:pad + across]
                 _step(prev, here, p1, p2, current, near)
-                total.index_add_(axis, at, current if axis == 1 else current.transpose(0, 1))
+                line(total, i).add_(current[:, 0])
+                line(total, j).add_(current[:, 1])
     return total
 
 
