@@ -14,11 +14,14 @@ seconds each row took, for:
 - ``SGBM + Lidar fill``: SGBM where valid, the nearest Lidar point elsewhere;
 - ``census SGM``: census + semi-global matching (:mod:`lsn.classical.census_sgm`, no
   Lidar), holes filled from the background side;
-- ``census SGM guided + Lidar fill``: the same with its cost guided by the Lidar (Poggi et
-  al., CVPR 2019), the nearest Lidar point in its holes: the strongest classical fusion;
-- ``VPP + SGBM + Lidar fill`` and ``VPP + guided census SGM + Lidar fill``: those matchers
-  on the pair painted with virtual patterns at the Lidar's points (Bartolomei et al., ICCV
-  2023, ``benchmarks/vpp.py``: a peer's method, patent pending, not in lsn);
+- ``census SGM guided + Lidar fill`` and ``census SGM guided, holes filled``: the same with
+  its cost guided by the Lidar (Poggi et al., CVPR 2019), the nearest Lidar point in its
+  holes, or the background fill (the stronger of the two on the validation scenes: the
+  strongest classical fusion);
+- ``VPP + SGBM + Lidar fill``, ``VPP + guided census SGM + Lidar fill`` and ``VPP + guided
+  census SGM, holes filled``: those matchers on the pair painted with virtual patterns at
+  the Lidar's points (Bartolomei et al., ICCV 2023, ``benchmarks/vpp.py``: a peer's method,
+  patent pending, not in lsn);
 - ``lsn stereo-only``: :func:`lsn.fuse` without the Lidar;
 - ``lsn network``: the fusion network alone (the shipped weights, the range from the
   data, no adaptation, no merge);
@@ -56,8 +59,9 @@ from lsn.io import to_uint8
 COLUMNS = ("bad2", "bad3", "epe", "seconds")
 LIDAR_COLUMNS = ("lidar bad3 @lidar", "fuse bad3 @lidar")
 CLASSICAL_ROWS = ("nearest fill", "SGBM", "SGBM, left-right checked", "SGBM + Lidar fill",
-                  "census SGM", "census SGM guided + Lidar fill", "VPP + SGBM + Lidar fill",
-                  "VPP + guided census SGM + Lidar fill")
+                  "census SGM", "census SGM guided + Lidar fill", "census SGM guided, holes filled",
+                  "VPP + SGBM + Lidar fill", "VPP + guided census SGM + Lidar fill",
+                  "VPP + guided census SGM, holes filled")
 """Every row without a network: the "best classical row" is the best of these."""
 
 
@@ -105,10 +109,14 @@ def run_scene(scene: Any, adapt: int, progress: bool = False) -> dict[str, dict[
     add("census SGM", lambda: fill_holes(classical(census=True).disparity))
     add("census SGM guided + Lidar fill",
         lambda: sgbm_lidar_fill(classical(census=True, guided=True), lidar))
+    add("census SGM guided, holes filled",
+        lambda: fill_holes(classical(census=True, guided=True).disparity))
     add("VPP + SGBM + Lidar fill",
         lambda: sgbm_lidar_fill(classical(lr_check=True, patterns=True), lidar))
     add("VPP + guided census SGM + Lidar fill",
         lambda: sgbm_lidar_fill(classical(census=True, guided=True, patterns=True), lidar))
+    add("VPP + guided census SGM, holes filled",
+        lambda: fill_holes(classical(census=True, guided=True, patterns=True).disparity))
     add("lsn stereo-only", lambda: lsn.fuse(left, right, None, progress=False))
     add("lsn network", lambda: lsn.fuse(left, right, lidar, classical=None, return_details=True,
                                        progress=False).network)

@@ -7,7 +7,8 @@ the rest (:func:`lsn.metrics.sparsification`):
 
 - ``network spread``: the network's own c_net = exp(-sigma / SPREAD_SCALE) alone;
 - ``+ Lidar``: blended with the agreement of the Lidar points the Verify pass kept;
-- ``+ SGBM``: blended with the agreement of the pixels the left-right checked SGBM kept;
+- ``+ classical``: blended with the agreement of the pixels the classical matcher (the
+  guided census SGM) kept;
 - ``lsn.fuse`` (both: what ``FuseResult.confidence`` is);
 - ``oracle``: the pixels ordered by their true error (the best any confidence can do);
 - ``random``: flat at the scene's bad-3.
@@ -34,12 +35,12 @@ from lsn.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from lsn.files import atomic_write_bytes
 from lsn.metrics import SPARSIFICATION_STEPS, sparsification
 
-VARIANTS = ("network spread", "+ Lidar", "+ SGBM", "lsn.fuse", "oracle", "random")
+VARIANTS = ("network spread", "+ Lidar", "+ classical", "lsn.fuse", "oracle", "random")
 
 
 def fused_maps(scene, cache: Path | None) -> dict[str, np.ndarray]:
     """What the curves need of one scene's :func:`lsn.fuse` run (cached as .npz in ``cache``):
-    the disparity, c_net, the kept Lidar, SGBM's kept pixels, the ground truth, seconds."""
+    the disparity, c_net, the kept Lidar, the classical matcher's kept pixels, the ground truth, seconds."""
     path = None if cache is None else cache / (scene.name.replace("/", "_") + ".npz")
     if path is not None and path.is_file():
         with np.load(path) as saved:
@@ -73,7 +74,7 @@ def curves(maps: dict[str, np.ndarray]) -> dict[str, tuple[np.ndarray, float]]:
     lidar = (maps["lidar_kept"], LIDAR_WEIGHT)
     classical = (maps["classical"], CLASSICAL_WEIGHT)
     confidences = {"network spread": own, "+ Lidar": blend(own, d, lidar),
-                   "+ SGBM": blend(own, d, classical), "lsn.fuse": maps["confidence"]}
+                   "+ classical": blend(own, d, classical), "lsn.fuse": maps["confidence"]}
     out = {name: sparsification(error, c[judged]) for name, c in confidences.items()}
     out["oracle"] = sparsification(error, -error)
     flat = np.full(SPARSIFICATION_STEPS, float((error > 3).mean()))

@@ -13,7 +13,8 @@ with the ground truth, at full resolution, on every pixel with ground truth:
 - OpenCV's SGBM with its holes filled from the background side, the same with lsn's stricter
   left-right check, and SGBM with its holes filled from the Lidar; census + SGM
   (:mod:`lsn.classical.census_sgm`) alone, and guided by the Lidar with its holes filled from
-  it, the strongest classical fusion (the classical pipelines a fusion has to beat);
+  the Lidar or from the background side, the strongest classical fusion (the classical
+  pipelines a fusion has to beat);
 - stereo alone: :func:`lsn.fuse` without the Lidar;
 - the fusion network alone, and :func:`lsn.fuse` (the network merged with SGBM);
 - :func:`lsn.fuse` on the Lidar's own pixels only, to compare with the input Lidar's row.
@@ -170,6 +171,7 @@ def run_demo(out_dir: str | Path = "lsn-demo", *, steps: int = ADAPT_STEPS,
     seconds["census SGM"] = time.perf_counter() - start
     guided = census_sgm(left, right, search, lidar_left=lidar)
     rows["census SGM guided + Lidar fill"] = _metrics(sgbm_lidar_fill(guided, lidar), gt)
+    rows["census SGM guided, holes filled"] = _metrics(fill_holes(guided.disparity), gt)
 
     common = dict(adapt_steps=steps, scale=scale, device=device, progress=progress, seed=seed,
                   model=MODEL, pretrained=pretrained, return_details=True)

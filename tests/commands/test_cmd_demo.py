@@ -71,7 +71,8 @@ def test_fast_demo_prints_the_table_and_writes_its_pictures(demo):
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["rows"]) == {
         "input Lidar", "Lidar interpolation", "SGBM", "SGBM, left-right checked",
-        "SGBM + Lidar fill", "census SGM", "census SGM guided + Lidar fill", "stereo only (lsn)",
+        "SGBM + Lidar fill", "census SGM", "census SGM guided + Lidar fill",
+        "census SGM guided, holes filled", "stereo only (lsn)",
         "fusion network", "fusion (lsn.fuse)", "fusion at the Lidar's pixels"}
     lidar, on_lidar = metrics["rows"]["input Lidar"], metrics["rows"]["fusion at the Lidar's pixels"]
     assert on_lidar["density"] == pytest.approx(lidar["density"])  # the same pixels judged
@@ -97,7 +98,7 @@ def test_fusion_beats_every_other_dense_row_on_bad3(bad3):
     0.057, census SGM 0.060, stereo only 0.060, guided census SGM + Lidar fill 0.073)."""
     dense = [row for row in bad3 if row not in (FUSION, "input Lidar",
                                                  "fusion at the Lidar's pixels")]
-    assert len(dense) == 8
+    assert len(dense) == 9
     assert all(bad3[FUSION] < bad3[row] for row in dense), bad3
 
 
