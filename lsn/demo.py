@@ -112,10 +112,11 @@ class DemoResult:
 
     def table(self) -> str:
         """The rows as a fixed-width text table."""
-        head = f"{'':<30}" + "".join(f"{m:>11}" for m in METRICS)
+        width = max(len(name) for name in self.rows) + 2
+        head = f"{'':<{width}}" + "".join(f"{m:>11}" for m in METRICS)
         lines = [head, "-" * len(head)]
         for name, row in self.rows.items():
-            lines.append(f"{name:<30}" + "".join(f"{row[m]:>11.4f}" for m in METRICS))
+            lines.append(f"{name:<{width}}" + "".join(f"{row[m]:>11.4f}" for m in METRICS))
         return "\n".join(lines)
 
 

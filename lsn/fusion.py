@@ -232,7 +232,7 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                               clean_lidar=clean_lidar, max_disparity=None)
             own_confidence = network_confidence(scores, *own.shape[-2:])[0, 0].cpu().numpy()
             kept = None
-            if lidars[0] is not None:
+            if lidars[0] is not None and return_details:  # only FuseResult reports it
                 lidar_l, lidar_r = (x.to(dev) for x in lidars)
                 filtered = feedback.clean_lidar(net, build_filter(net.spec.filter).to(dev),
                                                 images[0].to(dev), images[1].to(dev),

@@ -95,7 +95,8 @@ def test_fusion_beats_lidar_interpolation_on_bad3(bad3):
 def test_fusion_beats_every_other_dense_row_on_bad3(bad3):
     """The demo's claim: the fusion beats stereo alone, the Lidar alone and every classical
     pipeline, the census SGM guided by the same Lidar included (half size, seed 0: fusion
-    0.057, census SGM 0.060, stereo only 0.060, guided census SGM + Lidar fill 0.073)."""
+    0.0570, the guided census SGM with its holes filled 0.0578, census SGM 0.0596, stereo
+    only 0.0604)."""
     dense = [row for row in bad3 if row not in (FUSION, "input Lidar",
                                                  "fusion at the Lidar's pixels")]
     assert len(dense) == 9
