@@ -26,7 +26,7 @@ from lsn.data.transforms import (ClassicalProxy, Compose, PhotometricAugment, Ra
                                  Superpixels)
 from lsn.errors import InputError
 from lsn.modelspec import ModelSpec
-from lsn.registries import DATASETS
+from lsn.registries import CLASSICAL, DATASETS
 from lsn.registry import unknown_message
 from lsn.spec import Options, SpecError, read_json, validate
 from lsn.train import TrainOptions
@@ -63,20 +63,29 @@ class DataSpec(Options):
                         "per cycle")
     mix: list[PartSpec] = Field(default_factory=list, description="more datasets, interleaved "
                                 "with this one (lsn.data.Interleave); the transforms apply to all")
-    proxy: float | None = Field(None, gt=0, description="proxy labels of SGBM up to this "
-                                "disparity (px) for the loss's proxy term (lsn.data.transforms."
-                                "ClassicalProxy); None: off")
+    proxy: float | None = Field(None, gt=0, description="proxy labels of a classical matcher "
+                                "up to this disparity (px) for the loss's proxy term "
+                                "(lsn.data.transforms.ClassicalProxy); None: off")
+    proxy_matcher: str | dict[str, Any] = Field(
+        "sgbm", description="the proxies' matcher: a lsn.CLASSICAL name or spec dict "
+        "('census-sgm': census SGM guided by each frame's Lidar)")
     crop: tuple[int, int] | None = Field((256, 512), description="random crop (H, W); None: off")
     superpixels: int | None = Field(
         1000, ge=1, description="SLIC segments per frame for the plane loss; None: off")
     cache_dir: str | None = Field(None, description="where superpixels are cached on disk")
     augment: bool = Field(True, description="photometric augmentation, the same on both views")
 
+    @field_validator("proxy_matcher")
+    @classmethod
+    def _known_matcher(cls, value: str | dict[str, Any]) -> str | dict[str, Any]:
+        CLASSICAL.build(value)  # an unknown name or a bad field: an error with its path now
+        return value
+
     def build(self, train: bool = True):
         """The dataset, with the training transforms when ``train``."""
         steps = []
         if train and self.proxy is not None:
-            steps.append(ClassicalProxy(self.proxy))
+            steps.append(ClassicalProxy(self.proxy, self.proxy_matcher))
         if train and self.superpixels is not None:
             steps.append(Superpixels(n_segments=self.superpixels, cache_dir=self.cache_dir))
         if train and self.crop is not None:

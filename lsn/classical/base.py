@@ -43,17 +43,21 @@ def match(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity: floa
     return matcher(left, right, max_disparity)
 
 
-def both_views(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity: float
+def both_views(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity: float,
+               lidar_left: np.ndarray | None = None
                ) -> tuple[ClassicalDisparity, ClassicalDisparity]:
     """The left and the right view's disparities from ``matcher``.
 
     ``matcher.pair(left, right, max_disparity)`` where the matcher has it (SGBM, which
-    shares its left-right check between the views); otherwise the matcher called on the
-    pair and on the mirrored pair (the flipped right image as the left one), whose result,
-    flipped back, is the right view's disparity.
+    shares its left-right check between the views, and census-sgm, which reads both views
+    from one aggregation: guided by ``lidar_left`` there, as :func:`match` passes it);
+    otherwise the matcher called on the pair and on the mirrored pair (the flipped right
+    image as the left one), whose result, flipped back, is the right view's disparity.
     """
     pair = getattr(matcher, "pair", None)
     if pair is not None:
+        if lidar_left is not None and getattr(matcher, "takes_lidar", False):
+            return pair(left, right, max_disparity, lidar_left=lidar_left)
         return pair(left, right, max_disparity)
     mirrored = matcher(np.ascontiguousarray(right[:, ::-1]),
                        np.ascontiguousarray(left[:, ::-1]), max_disparity)

@@ -261,7 +261,9 @@ class ClassicalProxy:
     """Proxy labels of a classical matcher for both views (Tonioni et al., ICCV 2017).
 
     Runs ``matcher`` (by default OpenCV SGBM with its left-right check,
-    :class:`lsn.classical.SGBM`) on the sample's pair and adds, as (1, H, W) float32:
+    :class:`lsn.classical.SGBM`) on the sample's pair (a matcher that takes a Lidar, as
+    census-sgm, is guided by the sample's ``lidar_left`` when it has one) and adds, as
+    (1, H, W) float32:
 
     - ``proxy_left``, ``proxy_right``: the disparity of each view, px, 0 where invalid;
     - ``proxy_confidence_left``, ``proxy_confidence_right``: its confidence in [0, 1], 0
@@ -285,12 +287,15 @@ class ClassicalProxy:
         self.max_disparity = float(max_disparity)
         self.matcher = matcher if callable(matcher) else CLASSICAL.build(matcher)
 
-    def views(self, left: Tensor, right: Tensor) -> dict[str, Tensor]:
-        """The four proxy maps of one (3, H, W) pair, by sample key."""
+    def views(self, left: Tensor, right: Tensor, lidar_left: Tensor | None = None
+              ) -> dict[str, Tensor]:
+        """The four proxy maps of one (3, H, W) pair (guided by its (1, H, W) Lidar where the
+        matcher takes one), by sample key."""
         images = [np.ascontiguousarray(x.detach().cpu().permute(1, 2, 0).numpy())
                   for x in (left, right)]
+        lidar = None if lidar_left is None else lidar_left.detach().cpu()[0].numpy()
         out = {}
-        views = both_views(self.matcher, *images, self.max_disparity)
+        views = both_views(self.matcher, *images, self.max_disparity, lidar)
         for side, view in zip(("left", "right"), views):
             out[f"proxy_{side}"] = torch.from_numpy(view.disparity.astype(np.float32))[None]
             out[f"proxy_confidence_{side}"] = torch.from_numpy(
@@ -299,7 +304,7 @@ class ClassicalProxy:
 
     def __call__(self, sample: Sample) -> Sample:
         out = dict(sample)
-        out.update(self.views(sample["left"], sample["right"]))
+        out.update(self.views(sample["left"], sample["right"], sample.get("lidar_left")))
         return out  # type: ignore[return-value]
 
     def __repr__(self) -> str:

@@ -211,3 +211,40 @@ def test_classical_proxy_then_crop_and_a_custom_matcher():
         ClassicalProxy(max_disparity=-1)
     with pytest.raises(ValueError, match=r"^max_disparity: .*width \(128 px\)"):
         ClassicalProxy(max_disparity=200)(sample)
+
+
+def test_census_sgm_proxies_are_guided_by_the_sample_lidar():
+    """With census-sgm as the matcher, the proxies are its two views from one aggregation,
+    its cost guided by the sample's left Lidar (an empty scan: no guidance)."""
+    from lsn.classical.census_sgm import CensusSGM
+    from lsn.io import to_uint8
+
+    sample = textured_sample(k=6)
+    lidar = torch.zeros(1, 48, 128)
+    lidar[0, ::3, ::4] = 9.0  # hints that disagree with the images' 6 px
+    images = [to_uint8(sample[k]) for k in ("left", "right")]
+    transform = ClassicalProxy(32, "census-sgm")
+    guided = transform({**sample, "lidar_left": lidar})
+    want = CensusSGM().pair(*images, 32, lidar[0].numpy())
+    for side, view in zip(("left", "right"), want):
+        np.testing.assert_array_equal(guided[f"proxy_{side}"][0].numpy(), view.disparity)
+    plain = transform(sample)  # its lidar_left is empty
+    np.testing.assert_array_equal(plain["proxy_left"][0].numpy(),
+                                  CensusSGM().pair(*images, 32)[0].disparity)
+    assert not torch.equal(plain["proxy_left"], guided["proxy_left"])
+
+
+def test_a_run_spec_names_the_proxies_matcher():
+    from lsn.classical.census_sgm import CensusSGM
+    from lsn.run_spec import DataSpec
+
+    spec = DataSpec(proxy=32, proxy_matcher={"type": "census-sgm", "paths": 8},
+                    args={"length": 1, "size": [32, 64]}, superpixels=None, crop=None,
+                    augment=False)
+    proxy = spec.build().transform.transforms[0]
+    assert isinstance(proxy.matcher, CensusSGM) and proxy.matcher.spec.paths == 8
+    default = DataSpec(proxy=32, args={"length": 1, "size": [32, 64]})
+    assert isinstance(default.build().transform.transforms[0].matcher, lsn.classical.SGBM)
+    with pytest.raises(Exception, match="unknown classical matcher 'census-sgn'.*did you mean "
+                                        "'census-sgm'"):
+        DataSpec(proxy=32, proxy_matcher="census-sgn")
