@@ -270,3 +270,14 @@ def test_cuda_gives_the_cpu_result():
     cpu = CensusSGM(device="cpu")(left, right, 16)
     gpu = CensusSGM(device="cuda")(left, right, 16)
     np.testing.assert_allclose(gpu.disparity, cpu.disparity, atol=1e-4)
+
+
+def test_the_left_view_alone_is_the_left_view_of_the_pair():
+    """``__call__`` skips the right view's confidence: the same left view as ``pair``."""
+    left, right = textured_pair(shift=5, size=(30, 70))
+    lidar = np.zeros(left.shape, np.float32)
+    lidar[::3, ::4] = 5.0
+    alone = CensusSGM()(left, right, 16, lidar)
+    paired = CensusSGM().pair(left, right, 16, lidar)[0]
+    for name in ("disparity", "confidence", "valid"):
+        np.testing.assert_array_equal(getattr(alone, name), getattr(paired, name))
