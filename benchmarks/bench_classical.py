@@ -7,7 +7,8 @@ projected as the guidance, 375 x 1242, 192 disparities) it times, in one process
 - ``census-sgm`` with guidance, 4 and 8 paths, the whole call: the left view (what
   :func:`lsn.fuse` asks for; the right one is found too, for the check, without its
   confidence) and both views, and stage by stage for the default (census, cost volume,
-  guidance, aggregation, both winners);
+  guidance, aggregation, both winners, speckle filter: each stage's function timed by
+  cProfile in one call);
 
 each the median of ``--repeats`` runs after a warm-up, with the ratio to SGBM's median, and
 the process's peak resident memory after each configuration (its growth is what the
@@ -29,7 +30,6 @@ from typing import Callable
 import numpy as np
 import torch
 
-from lsn.classical import census_sgm as csgm
 from lsn.classical.census_sgm import CensusSGM
 
 
@@ -71,38 +71,28 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+STAGES = {"census": "census", "cost volume": "census_cost", "guidance": "guide",
+          "aggregation": "aggregate", "winners": "winner", "speckle filter": "_speckles"}
+"""Stage -> the function of lsn.classical.census_sgm that does it."""
+
+
 def stages(matcher: CensusSGM, left: np.ndarray, right: np.ndarray, lidar: np.ndarray,
-           count: int) -> dict[str, float]:
-    """Seconds of each stage of one call (the same work as ``matcher.pair``)."""
-    s = matcher.spec
-    unit = csgm.cost_units(csgm.census_bits(s.census_height, s.census_width), s.paths,
-                           s.guidance_k, s.p2)
-    out: dict[str, float] = {}
+           max_disparity: float) -> dict[str, float]:
+    """Seconds of each stage of one ``matcher(...)`` call: the cumulative time of each stage's
+    function under cProfile (the call itself, not a copy of its steps), and the call's whole."""
+    import cProfile
+    import pstats
+
+    profile = cProfile.Profile()
     start = time.perf_counter()
-
-    def lap(name: str) -> None:
-        nonlocal start
-        now = time.perf_counter()
-        out[name] = now - start
-        start = now
-
-    with torch.inference_mode():
-        grey = [torch.from_numpy(csgm._grey(x)) for x in (left, right)]
-        signs = [csgm.census(g, s.census_height, s.census_width) for g in grey]
-        lap("census")
-        cost = csgm.census_cost(*signs, count, unit)
-        lap("cost volume")
-        csgm.guide(cost, torch.from_numpy(lidar), s.guidance_k * unit, s.guidance_c)
-        lap("guidance")
-        h, w = grey[0].shape
-        padded = torch.full((h, w + count, count), csgm.INT16_MAX, dtype=torch.int16)
-        csgm.aggregate(cost, round(s.p1 * unit), round(s.p2 * unit), s.paths,
-                       out=padded[:, :w])
-        lap("aggregation")
-        scratch = cost.as_strided((h, w, count), (w * count, count, 1), 0)
-        csgm.winner(padded[:, :w], scratch)
-        csgm.winner(scratch.copy_(csgm.right_view(padded, w)), scratch)
-        lap("both winners")
+    profile.runcall(matcher, left, right, max_disparity, lidar)
+    whole = time.perf_counter() - start
+    stats = pstats.Stats(profile).stats  # (file, line, name) -> (cc, nc, tt, ct, callers)
+    out = {}
+    for stage, function in STAGES.items():
+        out[stage] = sum(ct for (path, _, name), (_, _, _, ct, _) in stats.items()
+                         if name == function and path.endswith("census_sgm.py"))
+    out["whole call (profiled)"] = whole
     return out
 
 
@@ -135,10 +125,9 @@ def main(argv: list[str] | None = None) -> str:
             lines.append(f"| census-sgm, {paths} paths, guided, {name} | {seconds:.3f} | "
                          f"{seconds / reference:.1f} | {peak_mb():.0f} |")
     default = CensusSGM()
-    lines += ["", f"Stages of the default census-sgm ({default.spec.paths} paths), one call:", "",
-              "| stage | seconds |", "| --- | --- |"]
-    count = csgm.disparity_count(args.max_disparity, left.shape[1])
-    for name, seconds in stages(default, left, right, lidar, count).items():
+    lines += ["", f"Stages of the default census-sgm ({default.spec.paths} paths), one left-view "
+              "call under cProfile:", "", "| stage | seconds |", "| --- | --- |"]
+    for name, seconds in stages(default, left, right, lidar, args.max_disparity).items():
         lines.append(f"| {name} | {seconds:.3f} |")
     lines.append(f"\n(process peak RSS before the matchers: {base_mb:.0f} MB)")
     text = "\n".join(lines)

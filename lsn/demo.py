@@ -16,7 +16,8 @@ with the ground truth, at full resolution, on every pixel with ground truth:
   the Lidar or from the background side, the strongest classical fusion (the classical
   pipelines a fusion has to beat);
 - stereo alone: :func:`lsn.fuse` without the Lidar;
-- the fusion network alone, and :func:`lsn.fuse` (the network merged with SGBM);
+- the fusion network alone, and :func:`lsn.fuse` (the network merged with the guided census
+  SGM);
 - :func:`lsn.fuse` on the Lidar's own pixels only, to compare with the input Lidar's row.
 
 The shipped weights never saw this pair; the ground truth is used only to score. (The

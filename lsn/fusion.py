@@ -211,11 +211,11 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             model, pretrained=pretrained).to(dev)
         chosen = working_range(net, images, lidars, max_disparity, predict_scale)
         pair = [to_uint8(x) for x in images]
-        guide = None if lidars[0] is None else lidars[0][0, 0].cpu().numpy()
+        lidar_np = None if lidars[0] is None else lidars[0][0, 0].cpu().numpy()
         found = None if matcher is None else match(matcher, pair[0], pair[1],
-                                                   chosen.max_disparity, guide)
+                                                   chosen.max_disparity, lidar_np)
         hints = lidars
-        if lidars[0] is None and found is not None:  # stereo only: the classical disparities as hints
+        if lidars[0] is None and found is not None:  # stereo only: classical hints
             hints = [torch.from_numpy(found.disparity)[None, None], None]
             hints[1] = right_lidar_from_left(hints[0])
         records: list[dict[str, Any]] = []
@@ -239,7 +239,6 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                                                 lidar_l, lidar_r)
                 kept = filtered.mask_left[0, 0].cpu().numpy()
     own = own[0, 0].cpu().numpy()
-    lidar_np = None if lidars[0] is None else lidars[0][0, 0].cpu().numpy()
     merged = confidence_merge(own, found, pair[0], pair[1], fill_holes=lidars[0] is None,
                               network_confidence=own_confidence)
     out = torch.from_numpy(merged.disparity)[None, None]

@@ -14,5 +14,5 @@ from lsn.classical.sgbm import SGBM, SGBMSpec, num_disparities, sgbm_pair
 
 # the function ``sgbm`` stays in its module (``from lsn.classical.sgbm import sgbm``), so that
 # ``lsn.classical.sgbm`` is the module, not a function that shadows it
-__all__ = ["CensusSGM", "CensusSGMSpec", "ClassicalDisparity", "SGBM", "SGBMSpec", "both_views", "match",
-           "num_disparities", "sgbm_pair"]
+__all__ = ["CensusSGM", "CensusSGMSpec", "ClassicalDisparity", "SGBM", "SGBMSpec", "both_views",
+           "match", "num_disparities", "sgbm_pair"]

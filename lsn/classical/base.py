@@ -38,9 +38,14 @@ def match(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity: floa
     """The left view's disparity by ``matcher``, guided by ``lidar_left`` ((H, W) px, 0 = no
     point) where the matcher takes a Lidar (its ``takes_lidar`` is True, as census-sgm's);
     a matcher that does not is called on the pair alone."""
+    return matcher(left, right, max_disparity, **_guidance(matcher, lidar_left))
+
+
+def _guidance(matcher: Any, lidar_left: np.ndarray | None) -> dict[str, np.ndarray]:
+    """The keyword that passes ``lidar_left`` to a matcher that takes one; none otherwise."""
     if lidar_left is not None and getattr(matcher, "takes_lidar", False):
-        return matcher(left, right, max_disparity, lidar_left=lidar_left)
-    return matcher(left, right, max_disparity)
+        return {"lidar_left": lidar_left}
+    return {}
 
 
 def both_views(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity: float,
@@ -56,9 +61,7 @@ def both_views(matcher: Any, left: np.ndarray, right: np.ndarray, max_disparity:
     """
     pair = getattr(matcher, "pair", None)
     if pair is not None:
-        if lidar_left is not None and getattr(matcher, "takes_lidar", False):
-            return pair(left, right, max_disparity, lidar_left=lidar_left)
-        return pair(left, right, max_disparity)
+        return pair(left, right, max_disparity, **_guidance(matcher, lidar_left))
     mirrored = matcher(np.ascontiguousarray(right[:, ::-1]),
                        np.ascontiguousarray(left[:, ::-1]), max_disparity)
     return matcher(left, right, max_disparity), mirrored.mirrored()

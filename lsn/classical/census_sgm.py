@@ -60,6 +60,7 @@ from torch import Tensor
 
 from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs, search_range
 from lsn.errors import InputError
+from lsn.io import as_map
 from lsn.registries import CLASSICAL
 from lsn.spec import Spec, validate
 
@@ -419,15 +420,11 @@ def _grey(image: np.ndarray) -> np.ndarray:
 
 
 def _lidar(lidar: Any, shape: tuple[int, int]) -> np.ndarray | None:
-    """``lidar`` as an (H, W) float32 map of finite disparities >= 0, or None when absent or
-    empty."""
+    """``lidar`` ((H, W), (1, H, W) or (1, 1, H, W), NumPy or torch) as an (H, W) float32
+    map of finite disparities >= 0, or None when absent or empty."""
     if lidar is None:
         return None
-    if isinstance(lidar, Tensor):
-        lidar = lidar.detach().cpu().numpy()
-    lidar = np.asarray(lidar, dtype=np.float32)
-    lidar = lidar.reshape(lidar.shape[-2:]) if lidar.ndim > 2 and lidar.size == np.prod(
-        lidar.shape[-2:]) else lidar
+    lidar = as_map(lidar, "lidar_left").astype(np.float32)
     if lidar.shape != shape:
         raise InputError(f"lidar_left: expected the images' size {shape} (H, W), got shape "
                          f"{lidar.shape}")
