@@ -8,13 +8,15 @@
 ``model`` is a preset name or a full model spec; ``data.dataset`` one of :data:`lsn.registries.DATASETS`,
 whose keyword arguments go in ``data.args`` (dataset roots included); ``train`` the
 :class:`~lsn.train.TrainOptions`. The training transforms are built from ``data``:
-superpixels on the full frame (cached), then a random crop, then photometric augmentation.
+proxy labels and superpixels on the full frame (cached), then a random flip, a random crop,
+then photometric augmentation.
 """
 
 from __future__ import annotations
 
 import difflib
 import inspect
+from pathlib import Path
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, Field, field_validator
@@ -23,7 +25,7 @@ from lsn.build import model_spec
 import lsn.data  # noqa: F401  (registers the datasets)
 from lsn.data.interleave import Interleave
 from lsn.data.transforms import (ClassicalProxy, Compose, PhotometricAugment, RandomCrop,
-                                 Superpixels)
+                                 RandomFlip, Superpixels)
 from lsn.errors import InputError
 from lsn.modelspec import ModelSpec
 from lsn.registries import CLASSICAL, DATASETS
@@ -72,8 +74,13 @@ class DataSpec(Options):
     crop: tuple[int, int] | None = Field((256, 512), description="random crop (H, W); None: off")
     superpixels: int | None = Field(
         1000, ge=1, description="SLIC segments per frame for the plane loss; None: off")
-    cache_dir: str | None = Field(None, description="where superpixels are cached on disk")
+    cache_dir: str | None = Field(None, description="where superpixels (cache_dir/slic) and "
+                                  "proxy labels (cache_dir/proxy) are cached on disk")
     augment: bool = Field(True, description="photometric augmentation, the same on both views")
+    colour: float = Field(0.0, ge=0, lt=1, description="with augment: colour jitter, a gain "
+                          "per channel in 1 +- colour, the same on both views")
+    flip: bool = Field(False, description="mirror half of the pairs with their views swapped "
+                       "(lsn.data.transforms.RandomFlip)")
 
     @field_validator("proxy_matcher")
     @classmethod
@@ -81,17 +88,23 @@ class DataSpec(Options):
         CLASSICAL.build(value)  # an unknown name or a bad field: an error with its path now
         return value
 
+    def _cache(self, kind: str) -> str | None:
+        return None if self.cache_dir is None else str(Path(self.cache_dir) / kind)
+
     def build(self, train: bool = True):
         """The dataset, with the training transforms when ``train``."""
         steps = []
         if train and self.proxy is not None:
-            steps.append(ClassicalProxy(self.proxy, self.proxy_matcher))
+            steps.append(ClassicalProxy(self.proxy, self.proxy_matcher,
+                                        cache_dir=self._cache("proxy")))
         if train and self.superpixels is not None:
-            steps.append(Superpixels(n_segments=self.superpixels, cache_dir=self.cache_dir))
+            steps.append(Superpixels(n_segments=self.superpixels, cache_dir=self._cache("slic")))
+        if train and self.flip:
+            steps.append(RandomFlip())
         if train and self.crop is not None:
             steps.append(RandomCrop(tuple(self.crop)))
         if train and self.augment:
-            steps.append(PhotometricAugment())
+            steps.append(PhotometricAugment(colour=self.colour))
         transform = Compose(steps) if steps else None
         if not self.mix:
             return make_dataset(self.dataset, self.args, transform)

@@ -20,8 +20,6 @@ caller's random state alone.
 from __future__ import annotations
 
 import hashlib
-import io
-from collections import OrderedDict
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -31,12 +29,13 @@ import torch
 from torch import Tensor
 
 from lsn.errors import InputError, InputKeyError, InputTypeError
-from lsn.files import atomic_write_bytes
 from lsn.classical import both_views, num_disparities
+from lsn.data.cache import ArrayCache, digest
 from lsn.data.calibration import Calibration
 from lsn.data.kitti_constants import KITTI_LINES
 from lsn.data.noise import lidar_maps, lidar_noise_spec, simulate_lidar
-from lsn.data.sample import SEGMENT_KEYS, Sample
+from lsn.data.geometry import forward_warp_disparity
+from lsn.data.sample import DISPARITY_KEYS, PROXY_KEYS, SEGMENT_KEYS, Sample
 from lsn.data.segments import superpixels
 from lsn.random_state import generator_for
 from lsn.registries import CLASSICAL
@@ -147,50 +146,111 @@ def photometric(image: Tensor, gamma: float = 1.0, gain: float = 1.0, shift: flo
 
 
 class PhotometricAugment:
-    """The same random gamma, gain and brightness shift on both views.
+    """The same random gamma, gain, brightness shift and colour balance on both views.
 
     Each is drawn uniformly: gamma in ``1 +- gamma``, gain in ``1 +- gain``, shift in
-    ``+- brightness``. Identical for both views, so the warping loss and the census
-    transform see the same correspondences; only the images change (``left``, ``right``).
-    ``generator``: as :class:`RandomCrop`'s.
+    ``+- brightness``, and with ``colour > 0`` a gain per channel in ``1 +- colour`` (colour
+    jitter). Identical for both views, so the warping loss and the census transform see the
+    same correspondences; only the images change (``left``, ``right``). ``generator``: as
+    :class:`RandomCrop`'s.
     """
 
     def __init__(self, gamma: float = 0.1, gain: float = 0.1, brightness: float = 0.05,
-                 generator: torch.Generator | None = None):
-        for name, value in (("gamma", gamma), ("gain", gain), ("brightness", brightness)):
+                 colour: float = 0.0, generator: torch.Generator | None = None):
+        for name, value in (("gamma", gamma), ("gain", gain), ("brightness", brightness),
+                            ("colour", colour)):
             if not 0 <= value < 1:
                 raise InputError(f"{name}: expected a range in [0, 1), got {value}")
         self.gamma, self.gain, self.brightness = float(gamma), float(gain), float(brightness)
+        self.colour = float(colour)
         self.generator = generator
 
     def __call__(self, sample: Sample) -> Sample:
-        u = torch.rand(3, generator=generator_for(self.generator), dtype=torch.float64) * 2 - 1
+        generator = generator_for(self.generator)
+        u = torch.rand(3, generator=generator, dtype=torch.float64) * 2 - 1
         gamma = 1.0 + self.gamma * float(u[0])
         gain = 1.0 + self.gain * float(u[1])
         shift = self.brightness * float(u[2])
+        balance = None
+        if self.colour > 0:
+            balance = 1.0 + self.colour * (torch.rand(3, 1, 1, generator=generator) * 2 - 1)
         out = dict(sample)
         for key in ("left", "right"):
-            out[key] = photometric(sample[key], gamma, gain, shift)
+            image = photometric(sample[key], gamma, gain, shift)
+            out[key] = image if balance is None else (image * balance).clamp(0.0, 1.0)
         return out  # type: ignore[return-value]
 
     def __repr__(self) -> str:
         return (f"PhotometricAugment(gamma={self.gamma}, gain={self.gain}, "
-                f"brightness={self.brightness})")
+                f"brightness={self.brightness}, colour={self.colour})")
+
+
+def flip_views(sample: Sample) -> Sample:
+    """The pair mirrored left to right with its views swapped: a new rectified pair.
+
+    The new left image is the mirrored right one and the new right image the mirrored left
+    one; so is every per-view map (``X_left`` <-> ``X_right``, each mirrored). A point at
+    column ``u`` of the old left view with disparity ``D`` is at ``u - D`` in the old right
+    view; mirrored (``u -> W - 1 - u``) it is at ``W - 1 - u + D`` in the new left view and
+    ``W - 1 - u`` in the new right one: disparities keep their (positive) values, and
+    ``focal``, ``baseline`` and ``doffs`` stay as they are. A view map with no counterpart (``gt_left``
+    of a dataset without ``gt_right``) is forward-warped to the other view first
+    (:func:`lsn.data.geometry.forward_warp_disparity`, holes 0) if it is a disparity;
+    any other one is an error, naming it.
+    """
+    out = {}
+    for key, value in sample.items():
+        if key in ("left", "right"):
+            out["right" if key == "left" else "left"] = sample[key].flip(-1)
+            continue
+        side = "left" if key.endswith("_left") else "right" if key.endswith("_right") else None
+        if side is None or not isinstance(value, Tensor):
+            out[key] = value
+            continue
+        other = "right" if side == "left" else "left"
+        twin = key[: -len(side)] + other
+        if twin not in sample:
+            if key not in DISPARITY_KEYS:
+                raise InputKeyError(f"sample: {key!r} has no {twin!r}: a flip cannot make the "
+                                    "other view's map")
+            out[key] = forward_warp_disparity(
+                value, "left_to_right" if side == "left" else "right_to_left").flip(-1)
+        out[twin] = value.flip(-1)
+    return out  # type: ignore[return-value]
+
+
+class RandomFlip:
+    """:func:`flip_views` with probability ``p`` (0.5): the views swapped and mirrored.
+
+    Pairs whose scenes lean one way (traffic on one side of the road, a camera mounted off
+    centre) then come in both orientations. ``generator``: as :class:`RandomCrop`'s.
+    """
+
+    def __init__(self, p: float = 0.5, generator: torch.Generator | None = None):
+        if not 0 <= p <= 1:
+            raise InputError(f"p: expected a probability in [0, 1], got {p}")
+        self.p = float(p)
+        self.generator = generator
+
+    def __call__(self, sample: Sample) -> Sample:
+        draw = float(torch.rand(1, generator=generator_for(self.generator), dtype=torch.float64))
+        return flip_views(sample) if draw < self.p else sample
+
+    def __repr__(self) -> str:
+        return f"RandomFlip(p={self.p})"
 
 
 class Superpixels:
     """SLIC superpixels of both views (``segments_left``, ``segments_right``), computed once.
 
     ``skimage.segmentation.slic(image, n_segments, compactness, start_label=0,
-    channel_axis=-1)`` through :func:`lsn.data.segments.superpixels`. Results are cached in
-    memory (the ``max_cached`` most recent views) and, with ``cache_dir``, on disk (written
-    atomically, shared by DataLoader workers and runs). The key is the sample's name, the
-    view, the SLIC settings and a hash of the image itself, so a changed image is never
-    served stale labels. Put this transform before crops and photometric changes: it then
-    runs once per frame, and :class:`RandomCrop` crops and renumbers the labels.
-
-    Attributes:
-        hits, misses: cache statistics (memory and disk hits; computed views).
+    channel_axis=-1)`` through :func:`lsn.data.segments.superpixels`. Results are cached
+    (:class:`lsn.data.cache.ArrayCache`: the ``max_cached`` most recent views in memory and,
+    with ``cache_dir``, all of them on disk, shared by DataLoader workers and runs). The key
+    is the sample's name, the view, the SLIC settings and the image itself, so a changed
+    image is never served stale labels. Put this transform before crops and photometric
+    changes: it then runs once per frame, and :class:`RandomCrop` crops and renumbers the
+    labels.
     """
 
     def __init__(self, n_segments: int = 1000, compactness: float = 10.0,
@@ -199,51 +259,17 @@ class Superpixels:
             raise InputError(f"n_segments: expected a positive number, got {n_segments}")
         if not compactness > 0:
             raise InputError(f"compactness: expected a positive number, got {compactness}")
-        if int(max_cached) < 0:
-            raise InputError(f"max_cached: expected a number >= 0, got {max_cached}")
         self.n_segments, self.compactness = int(n_segments), float(compactness)
-        self.cache_dir = Path(cache_dir) if cache_dir is not None else None
-        self.max_cached = int(max_cached)
-        self._memory: OrderedDict[str, np.ndarray] = OrderedDict()
-        self.hits = 0
-        self.misses = 0
-
-    def key(self, image: Tensor, name: str, side: str) -> str:
-        """Cache key of a view: a digest of the name, view, settings and image bytes."""
-        digest = hashlib.blake2b(digest_size=16)
-        digest.update(f"{name}\0{side}\0{self.n_segments}\0{self.compactness!r}\0"
-                      f"{tuple(image.shape)}\0{image.dtype}\0".encode())
-        digest.update(image.detach().cpu().contiguous().numpy().tobytes())
-        return digest.hexdigest()
+        self.cache = ArrayCache(cache_dir, max_cached)
 
     def segments(self, image: Tensor, name: str, side: str = "left") -> Tensor:
         """(H, W) int64 SLIC labels of one (3, H, W) image, from the cache when there."""
-        key = self.key(image, name, side)
-        labels = self._memory.get(key)
-        path = self.cache_dir / f"{key}.npy" if self.cache_dir is not None else None
-        if labels is None and path is not None and path.is_file():
-            try:
-                labels = np.load(path)
-            except (OSError, ValueError):
-                labels = None  # a corrupt file is computed again and replaced
-            if labels is not None and labels.shape != tuple(image.shape[-2:]):
-                labels = None
-        if labels is None:
-            self.misses += 1
-            labels = superpixels(image[None], self.n_segments, self.compactness)[0].numpy()
-            labels = labels.astype(np.int32)
-            if path is not None:
-                buffer = io.BytesIO()
-                np.save(buffer, labels)
-                atomic_write_bytes(path, buffer.getvalue())
-        else:
-            self.hits += 1
-        if self.max_cached:
-            self._memory[key] = labels
-            self._memory.move_to_end(key)
-            while len(self._memory) > self.max_cached:
-                self._memory.popitem(last=False)
-        return torch.from_numpy(labels.astype(np.int64))
+        key = digest("slic", name, side, self.n_segments, self.compactness, image)
+        arrays = self.cache.get(
+            key, lambda: {"labels": superpixels(image[None], self.n_segments,
+                                                self.compactness)[0].numpy().astype(np.int32)},
+            expect=lambda a: a.get("labels", np.empty(0)).shape == tuple(image.shape[-2:]))
+        return torch.from_numpy(arrays["labels"].astype(np.int64))
 
     def __call__(self, sample: Sample) -> Sample:
         out = dict(sample)
@@ -254,7 +280,7 @@ class Superpixels:
 
     def __repr__(self) -> str:
         return (f"Superpixels(n_segments={self.n_segments}, compactness={self.compactness}, "
-                f"cache_dir={str(self.cache_dir) if self.cache_dir else None!r})")
+                f"cache_dir={str(self.cache.folder) if self.cache.folder else None!r})")
 
 
 class ClassicalProxy:
@@ -273,42 +299,59 @@ class ClassicalProxy:
     (:func:`lsn.classical.both_views`). Images are converted from (3, H, W) floats in [0, 1]
     to uint8. The optional ``proxy`` loss term reads the four maps. Put this transform
     before crops, like :class:`Superpixels`: the matcher then sees the whole frame and its
-    full search range.
+    full search range, once per frame: the maps are cached as the superpixels are, keyed by
+    the frame (name, pixels, Lidar), the matcher's spec and ``max_disparity``.
 
     Args:
         max_disparity: the largest disparity searched, px (rounded up to a multiple of 16);
             must be narrower than the frame.
         matcher: a classical matcher's spec (a name, dict or spec of ``lsn.CLASSICAL``) or a
-            matcher object: ``matcher(left, right, max_disparity) -> ClassicalDisparity``.
+            matcher object: ``matcher(left, right, max_disparity) -> ClassicalDisparity``
+            (cached by its ``repr``).
+        cache_dir: where the maps are cached on disk; None: in memory only.
+        max_cached: frames kept in memory.
     """
 
-    def __init__(self, max_disparity: float = 192.0, matcher: object = "sgbm"):
+    def __init__(self, max_disparity: float = 192.0, matcher: object = "sgbm",
+                 cache_dir: str | Path | None = None, max_cached: int = 256):
         num_disparities(max_disparity)  # a clear error now rather than at the first sample
         self.max_disparity = float(max_disparity)
         self.matcher = matcher if callable(matcher) else CLASSICAL.build(matcher)
+        self.cache = ArrayCache(cache_dir, max_cached)
 
-    def views(self, left: Tensor, right: Tensor, lidar_left: Tensor | None = None
-              ) -> dict[str, Tensor]:
-        """The four proxy maps of one (3, H, W) pair (guided by its (1, H, W) Lidar where the
-        matcher takes one), by sample key."""
+    def _compute(self, left: Tensor, right: Tensor, lidar_left: Tensor | None
+                 ) -> dict[str, np.ndarray]:
         images = [np.ascontiguousarray(x.detach().cpu().permute(1, 2, 0).numpy())
                   for x in (left, right)]
         lidar = None if lidar_left is None else lidar_left.detach().cpu()[0].numpy()
         out = {}
         views = both_views(self.matcher, *images, self.max_disparity, lidar)
         for side, view in zip(("left", "right"), views):
-            out[f"proxy_{side}"] = torch.from_numpy(view.disparity.astype(np.float32))[None]
-            out[f"proxy_confidence_{side}"] = torch.from_numpy(
-                view.confidence.astype(np.float32))[None]
+            out[f"proxy_{side}"] = view.disparity.astype(np.float32)[None]
+            out[f"proxy_confidence_{side}"] = view.confidence.astype(np.float32)[None]
         return out
+
+    def views(self, left: Tensor, right: Tensor, lidar_left: Tensor | None = None,
+              name: str = "") -> dict[str, Tensor]:
+        """The four proxy maps of one (3, H, W) pair (guided by its (1, H, W) Lidar where the
+        matcher takes one), by sample key, from the cache when there."""
+        key = digest("proxy", name, repr(self.matcher), self.max_disparity, left, right,
+                     lidar_left)
+        shape = (1, *left.shape[-2:])
+        arrays = self.cache.get(
+            key, lambda: self._compute(left, right, lidar_left),
+            expect=lambda a: all(a.get(k, np.empty(0)).shape == shape for k in PROXY_KEYS))
+        return {k: torch.from_numpy(arrays[k]) for k in PROXY_KEYS}
 
     def __call__(self, sample: Sample) -> Sample:
         out = dict(sample)
-        out.update(self.views(sample["left"], sample["right"], sample.get("lidar_left")))
+        out.update(self.views(sample["left"], sample["right"], sample.get("lidar_left"),
+                              str(sample.get("name", ""))))
         return out  # type: ignore[return-value]
 
     def __repr__(self) -> str:
-        return f"ClassicalProxy(max_disparity={self.max_disparity:g}, matcher={self.matcher!r})"
+        return (f"ClassicalProxy(max_disparity={self.max_disparity:g}, matcher={self.matcher!r}, "
+                f"cache_dir={str(self.cache.folder) if self.cache.folder else None!r})")
 
 
 class SimulateLidar:

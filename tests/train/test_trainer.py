@@ -365,6 +365,21 @@ def test_unknown_spec_name(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize("name", ["pretrain-lite", "pretrain-lite-supervised",
+                                  "pretrain-lite-real", "pretrain-lite-kitti"])
+def test_the_shipped_run_specs_are_valid(name):
+    from lsn.commands.train import shipped_spec, shipped_specs
+    from lsn.run_spec import run_spec
+
+    assert name in shipped_specs()
+    spec = run_spec(shipped_spec(name))
+    assert spec.model.matching.max_disparity == 96
+    if name == "pretrain-lite-kitti":  # the real-data recipe: real frames, guided proxies
+        assert spec.data.dataset == "kitti_raw" and spec.data.proxy_matcher == "census-sgm"
+        assert spec.data.flip and spec.data.colour > 0 and spec.model.loss.proxy is not None
+        assert spec.model.loss.supervised is None
+
+
 @pytest.mark.parametrize("edit, needles", [
     (lambda s: s["train"].update(stepz=3), ["run.train.stepz", "unknown field"]),
     (lambda s: s["model"]["image_encoder"].update(chanels=8),

@@ -1,0 +1,44 @@
+"""benchmarks/bench_checkpoints.py runs end to end on two tiny synthetic scenes."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from lsn.io import read_image
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_checkpoints.py"
+SHIPPED = Path(__file__).resolve().parents[2] / "lsn" / "weights" / "lidarstereonet-lite"
+
+
+def load_bench():
+    if str(BENCH.parent) not in sys.path:  # its helpers sit beside it (bench_accuracy.py)
+        sys.path.insert(0, str(BENCH.parent))
+    spec = importlib.util.spec_from_file_location("bench_checkpoints", BENCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_figures_per_weights_file_and_the_curve(tmp_path):
+    for step in (100, 200):  # two 'snapshots' of the shipped weights, named as staged.sh does
+        for suffix in (".safetensors", ".json"):
+            shutil.copy(f"{SHIPPED}{suffix}", tmp_path / f"step-{step}{suffix}")
+    weights = [str(tmp_path / f"step-{step}.safetensors") for step in (100, 200)]
+    out = load_bench().main(weights + ["--synthetic", "2", "--size", "64", "128",
+                                       "--threads", "1", "--json", str(tmp_path / "c.json"),
+                                       "--plot", str(tmp_path / "c.png")])
+    assert out == json.loads((tmp_path / "c.json").read_text())
+    assert out["scenes"] == ["synthetic/0", "synthetic/1"]
+    first, second = (out["weights"][w] for w in weights)
+    assert first == second  # the same weights, the same figures
+    for row in first["scenes"].values():
+        assert 0 <= row["network"] <= 1 and 0 <= row["lsn.fuse"] <= 1
+    mean = np.mean([r["lsn.fuse"] for r in first["scenes"].values()])
+    assert abs(first["mean"]["lsn.fuse"] - mean) < 1e-12
+    assert read_image(tmp_path / "c.png").ndim == 3
