@@ -31,7 +31,6 @@ from lsn.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_score
                             network_confidence)
 from lsn.confidence_merge import confidence_merge
 from lsn.disparity_range import DisparityRange, round_up16, using_range
-from lsn import feedback
 from lsn.errors import InputError
 from lsn.factory import create_model
 from lsn.inference import default_device, predict, right_lidar_from_left, working_range
@@ -97,8 +96,10 @@ class FuseResult:
             (the spread of its distribution alone, :mod:`lsn.confidence`).
         lidar_left: (h, w) the Lidar at the prediction's scale (0 = no point); None
             without Lidar.
-        kept_left: (h, w) bool, the Lidar points a Verify pass of the network kept; None
-            without Lidar.
+        kept_left: (h, w) bool, the Lidar points the Verify test keeps (the model's
+            filter, e.g. ``|D - D^s| <= max(3 px, 5 %)``) against the network's prediction
+            from the raw Lidar, which is the Verify pass's left view (with ``clean_lidar``:
+            against the prediction from the cleaned Lidar); None without Lidar.
         classical: the classical matcher's result at (h, w), or None when off.
         source: (h, w) uint8, what each pixel of the merge took
             (:data:`lsn.confidence_merge.NETWORK` or ``CLASSICAL``).
@@ -233,11 +234,10 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             own_confidence = network_confidence(scores, *own.shape[-2:])[0, 0].cpu().numpy()
             kept = None
             if lidars[0] is not None and return_details:  # only FuseResult reports it
-                lidar_l, lidar_r = (x.to(dev) for x in lidars)
-                filtered = feedback.clean_lidar(net, build_filter(net.spec.filter).to(dev),
-                                                images[0].to(dev), images[1].to(dev),
-                                                lidar_l, lidar_r)
-                kept = filtered.mask_left[0, 0].cpu().numpy()
+                # the Verify test on the pass that ran: the prediction from the raw Lidar
+                # is the Verify pass's left view (with clean_lidar, the Update pass's)
+                kept = build_filter(net.spec.filter)(own.float(), lidars[0].to(own.device)
+                                                     ).mask_left[0, 0].cpu().numpy()
     own = own[0, 0].cpu().numpy()
     merged = confidence_merge(own, found, pair[0], pair[1], fill_holes=lidars[0] is None,
                               network_confidence=own_confidence)

@@ -211,3 +211,31 @@ def test_the_classical_partner_is_census_sgm_guided_by_the_lidar(pair):
 
     np.testing.assert_array_equal(sgbm.classical.disparity,
                                   opencv_sgbm(left, right, result.range.max_disparity).disparity)
+
+
+def test_kept_points_are_the_verify_pass_without_running_it_again(pair, monkeypatch):
+    """The details' kept Lidar points are what the Verify phase of the feedback loop
+    (lsn.feedback.clean_lidar: a pass on the raw Lidar, then the model's filter) keeps, read
+    from the prediction that ran anyway: no second pass of the network."""
+    from lsn import feedback
+    from lsn.build import build_filter
+    from lsn.factory import create_model
+    from lsn.inference import right_lidar_from_left
+
+    left, right, _ = pair
+    lidar = np.zeros((64, 128), np.float32)
+    lidar[::5, ::3] = 4.0
+    lidar[::10, ::6] = 12.0  # points the network disagrees with
+    with lsn.random_state.seeded(0, torch.device("cpu")):
+        net = create_model(TINY, pretrained=False).eval()
+    images = [torch.from_numpy(x).permute(2, 0, 1)[None].float() / 255 for x in (left, right)]
+    lidar_l = torch.from_numpy(lidar)[None, None]
+    want = feedback.clean_lidar(net, build_filter(net.spec.filter), *images, lidar_l,
+                                right_lidar_from_left(lidar_l)).mask_left[0, 0].numpy()
+    calls = []
+    monkeypatch.setattr(feedback, "clean_lidar", lambda *a, **k: calls.append(1))
+    result = lsn.fuse(left, right, lidar, model=net, classical=None, max_disparity=None,
+                      progress=False, return_details=True)
+    assert calls == []
+    np.testing.assert_array_equal(result.kept_left, want)
+    assert 0 < want.sum() < (lidar > 0).sum()
