@@ -38,3 +38,37 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         if tmp.exists():
             tmp.unlink()
         raise
+
+
+def remove_stale_temporaries(folder: str | Path) -> list[Path]:
+    """Remove the temporary files that :func:`atomic_write_bytes` left in ``folder`` when
+    its process was killed before the rename (``.NAME.PID.N.tmp`` whose process ``PID`` is
+    gone); those of running processes stay. Returns the removed paths."""
+    removed = []
+    folder = Path(folder)
+    if not folder.is_dir():
+        return removed
+    for path in folder.glob(".*.tmp"):
+        parts = path.name.split(".")
+        if len(parts) < 5 or not parts[-3].isdigit() or not parts[-2].isdigit():
+            continue  # not one of ours
+        if _alive(int(parts[-3])):
+            continue
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            continue
+        removed.append(path)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True

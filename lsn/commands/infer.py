@@ -34,6 +34,14 @@ calibration's P_left (P_left[0, 0], P_left[0, 2], P_left[1, 2]) and B its baseli
 --max-depth (80 m, KITTI's range) are left out.
 
 Every file is written atomically (temporary name + rename).
+
+With ``--folder`` the next frame is read and the last one written in background threads
+while the network runs; each frame's line gives its seconds and the run's frames per
+second. A frame whose outputs are all there already is skipped (``--overwrite`` runs it
+again), so a run that was stopped, even by SIGKILL, goes on where it stopped when started
+again (the temporaries a killed run left are removed). A frame that cannot be read or
+fused is reported on stderr and skipped; the run then ends with exit code 1 and a line
+naming those frames.
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ import argparse
 import math
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -134,6 +143,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="lsn_infer",
                         help="output folder: disparity/, depth/, confidence/, color/ and "
                         "pointcloud/ (default: lsn_infer)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="with --folder: run every frame again (default: a frame whose "
+                        "outputs are all there is skipped, so a stopped run goes on where it "
+                        "stopped)")
     parser.add_argument("--max-disparity", default="auto",
                         help="disparity range searched, px of the input: 'auto' (default: from "
                         "the Lidar's range, or SGBM's without a Lidar; never below the "
@@ -467,7 +480,7 @@ def _check_output_options(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lsn.fusion import fuse
+    from lsn.files import remove_stale_temporaries
 
     check_model_options(args)
     if args.folder is not None:
@@ -506,31 +519,131 @@ def run(args: argparse.Namespace) -> int:
                              "--baseline")
         return loaded
 
-    start = time.perf_counter()
-    first = load(frames[0])  # bad input is reported before the model is built
-    net = load_model_from_args(args, device)
     out = Path(args.out)
-    for index, frame in enumerate(frames):
-        if index:
-            start = time.perf_counter()
-        loaded = first if index == 0 else load(frame)
-        if loaded.scan is not None:  # a raw scan: lsn.fuse projects it with the calibration
-            lidar = {"lidar_left": loaded.scan, "calibration": loaded.calibration}
-        else:
-            lidar = {"lidar_left": loaded.lidar_left, "lidar_right": loaded.lidar_right}
-        result = fuse(loaded.left, loaded.right, **lidar, model=net, predict_scale=args.scale,
-                      max_disparity=max_disparity,
-                      classical=None if args.classical == "none" else args.classical,
-                      bf16=args.bf16, clean_lidar=args.clean_lidar, progress=False,
-                      seed=0 if args.seed is None else args.seed, return_details=True)
-        cloud = None
-        if args.pointcloud:
-            cloud = CloudOptions(loaded.left, loaded.principal, args.max_depth)
-        paths = write_outputs(out, frame.name, result.disparity, loaded.camera,
-                              args.color_max, confidence=result.confidence,
-                              min_confidence=args.min_confidence, cloud=cloud)
-        left = loaded.left
-        print(f"[{index + 1}/{len(frames)}] {frame.name}: {left.shape[1]}x{left.shape[0]}, "
-              f"{loaded.lidar_points} Lidar points, {time.perf_counter() - start:.1f} s -> "
-              + ", ".join(str(p) for p in paths.values()), flush=True)
-    return 0
+    todo = frames
+    if folder and not args.overwrite:
+        for kind in OUTPUT_KINDS:
+            remove_stale_temporaries(out / kind)
+        todo = [f for f in frames if not outputs_complete(out, f, args)]
+        if len(todo) < len(frames):
+            print(f"lsn infer: {len(frames) - len(todo)} of {len(frames)} frames already have "
+                  f"all their outputs under {str(out)!r}: skipped (--overwrite to redo them)",
+                  flush=True)
+    failed: list[str] = []
+
+    def attempt(frame: Frame) -> LoadedFrame | None:
+        """The frame read; in a folder, an unreadable one is reported and skipped."""
+        try:
+            return load(frame)
+        except (UsageError, InputError) as error:
+            if not folder:
+                raise
+            failed.append(frame.name)
+            print(f"lsn infer: skipped: {error}", file=sys.stderr, flush=True)
+            return None
+
+    frames_left = iter(todo)
+    first = None
+    for frame in frames_left:  # bad input is reported before the model is built
+        first = attempt(frame)
+        if first is not None:
+            break
+    if first is None:
+        return _summary(failed, len(todo))
+    net = load_model_from_args(args, device)
+    position = {id(f): i + 1 for i, f in enumerate(todo)}
+    started = time.perf_counter()
+    done = 0
+    writing = None
+    # the next frame is read and the last one written in background threads while the
+    # network runs on this one
+    with ThreadPoolExecutor(1, thread_name_prefix="lsn-read") as reader, \
+            ThreadPoolExecutor(1, thread_name_prefix="lsn-write") as writer:
+        current: tuple[Frame, LoadedFrame | None] | None = (frame, first)
+        while current is not None:
+            frame, loaded = current
+            upcoming = next(frames_left, None)
+            reading = None if upcoming is None else reader.submit(attempt, upcoming)
+            if loaded is not None:
+                begin = time.perf_counter()
+                result = _fuse(loaded, net, args, max_disparity, frame, failed, folder)
+                if writing is not None:
+                    writing.result()  # an error writing the last frame stops the run
+                    writing = None
+                if result is not None:
+                    done += 1
+                    writing = writer.submit(_write, out, frame, loaded, result, args,
+                                            f"[{position[id(frame)]}/{len(todo)}]", begin,
+                                            started, done)
+            current = None if reading is None else (upcoming, reading.result())
+        if writing is not None:
+            writing.result()
+    return _summary(failed, len(todo))
+
+
+OUTPUT_KINDS = ("disparity", "depth", "confidence", "color", "pointcloud")
+
+
+def outputs_complete(out: Path, frame: Frame, args: argparse.Namespace) -> bool:
+    """Whether every output this run would write for ``frame`` is there (each file is
+    written atomically, so one that exists is whole): disparity, confidence and colour,
+    depth where the camera is known (a calibration or --focal), the point cloud with
+    --pointcloud."""
+    kinds = ["disparity", "confidence", "color"]
+    if frame.calib is not None or args.focal is not None:
+        kinds.append("depth")
+    if args.pointcloud:
+        kinds.append("pointcloud")
+    return all((out / kind / f"{frame.name}.{'ply' if kind == 'pointcloud' else 'png'}"
+                ).is_file() for kind in kinds)
+
+
+def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, frame: Frame,
+          failed: list[str], folder: bool):
+    """:func:`lsn.fuse` on one frame; in a folder, a frame it rejects is reported, added to
+    ``failed`` and skipped (None)."""
+    from lsn.fusion import fuse
+
+    if loaded.scan is not None:  # a raw scan: lsn.fuse projects it with the calibration
+        lidar = {"lidar_left": loaded.scan, "calibration": loaded.calibration}
+    else:
+        lidar = {"lidar_left": loaded.lidar_left, "lidar_right": loaded.lidar_right}
+    try:
+        return fuse(loaded.left, loaded.right, **lidar, model=net, predict_scale=args.scale,
+                    max_disparity=max_disparity,
+                    classical=None if args.classical == "none" else args.classical,
+                    bf16=args.bf16, clean_lidar=args.clean_lidar, progress=False,
+                    seed=0 if args.seed is None else args.seed, return_details=True)
+    except InputError as error:
+        if not folder:
+            raise
+        failed.append(frame.name)
+        print(f"lsn infer: skipped: frame {frame.name!r}: {error}", file=sys.stderr,
+              flush=True)
+        return None
+
+
+def _write(out: Path, frame: Frame, loaded: LoadedFrame, result, args: argparse.Namespace,
+           where: str, begin: float, started: float, done: int) -> None:
+    """Write one frame's outputs and print its line (in the writer thread)."""
+    cloud = None
+    if args.pointcloud:
+        cloud = CloudOptions(loaded.left, loaded.principal, args.max_depth)
+    paths = write_outputs(out, frame.name, result.disparity, loaded.camera, args.color_max,
+                          confidence=result.confidence, min_confidence=args.min_confidence,
+                          cloud=cloud)
+    now = time.perf_counter()
+    height, width = loaded.left.shape[:2]
+    print(f"{where} {frame.name}: {width}x{height}, {loaded.lidar_points} Lidar points, "
+          f"{now - begin:.1f} s, {done / (now - started):.2f} frames/s -> "
+          + ", ".join(str(p) for p in paths.values()), flush=True)
+
+
+def _summary(failed: list[str], total: int) -> int:
+    """Exit code 0, or 1 with a line naming the frames that were skipped for bad input."""
+    if not failed:
+        return 0
+    names = ", ".join(repr(name) for name in failed[:10]) + (", ..." if len(failed) > 10 else "")
+    print(f"lsn infer: {len(failed)} of {total} frames skipped for bad input: {names}",
+          file=sys.stderr, flush=True)
+    return 1
