@@ -71,6 +71,16 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def opencv_sgbm(max_disparity: int) -> cv2.StereoSGBM:
+    """OpenCV's SGBM, the usual KITTI baseline (3-way, block 5), searching disparities 0 to
+    ``max_disparity`` px (rounded up to a multiple of 16 disparities); call ``.compute`` on
+    the grey pair."""
+    import cv2
+
+    return cv2.StereoSGBM_create(0, 16 * -(-(max_disparity + 1) // 16), 5, 600, 2400, 1,
+                                 0, 10, 100, 2, cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+
+
 STAGES = {"census": "census", "cost volume": "census_cost", "guidance": "guide",
           "aggregation": "aggregate", "winners": "winner", "speckle filter": "_speckles"}
 """Stage -> the function of lsn.classical.census_sgm that does it."""
@@ -109,8 +119,7 @@ def main(argv: list[str] | None = None) -> str:
     cv2.setNumThreads(args.threads)
     left, right, lidar, what = kitti_frame()
     grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in (left, right)]
-    sgbm = cv2.StereoSGBM_create(0, 16 * -(-(args.max_disparity + 1) // 16), 5, 600, 2400, 1,
-                                 0, 10, 100, 2, cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    sgbm = opencv_sgbm(args.max_disparity)
     base_mb = peak_mb()
     reference = median_seconds(lambda: sgbm.compute(*grey), args.repeats)
     lines = [f"{what}, {left.shape[0]}x{left.shape[1]}, disparities 0-{args.max_disparity}, "

@@ -28,11 +28,17 @@ Inputs are one frame: NumPy in the file layout (``(H, W, 3)`` images, ``(H, W)``
 torch tensors in lsn's layout, ``(3, H, W)`` / ``(B, 3, H, W)`` images and ``(H, W)`` /
 ``(1, H, W)`` / ``(B, 1, H, W)`` maps, of which batch element ``index`` is drawn. Images are
 uint8 or floats in [0, 1]; disparities are px, 0 (or non-finite) = no value.
+
+Plots on white, with axes, round ticks, a title and a legend (drawn with OpenCV alone):
+
+- :func:`line_plot`: one line per series over categorical x positions.
+- :func:`stacked_bars`: one bar per x position, stacked from its segments.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -443,14 +449,124 @@ def save_inspection(path: PathLike, image: object, lidar: object,
                                        radius=radius, filter_name=filter_name, index=index))
 
 
-# -- line plots ----------------------------------------------------------------------------------
+# -- plots ---------------------------------------------------------------------------------------
 PLOT_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
                 (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
-"""RGB of the lines of :func:`line_plot`, in order (matplotlib's ``tab10``); a series past
-the tenth takes the colours again."""
+"""RGB of the series of :func:`line_plot` and of the segments of :func:`stacked_bars`, in
+order (matplotlib's ``tab10``); a series past the tenth takes the colours again."""
 
 PLOT_MARKER = 3
 """Radius, px, of the disc drawn at every value of :func:`line_plot`."""
+
+BAR_FILL = 0.6
+"""Width of a bar of :func:`stacked_bars`, as a share of the spacing of the x positions."""
+
+_TITLE_SPACE = 20
+"""Rows a title of a plot takes (the plot's, the x axis' or the y axis')."""
+
+_GRID = (225, 225, 225)  # RGB of a plot's grid lines
+
+
+@dataclass(frozen=True)
+class _Axes:
+    """Where a plot's axes lie on its canvas: the y axis in column ``left``, the x axis
+    (value 0) in row ``bottom``, ``y_max`` at row ``top``; the legend right of ``right``; px.
+    ``text_h`` is the height of a label, px."""
+
+    left: int
+    right: int
+    top: int
+    bottom: int
+    y_max: float
+    text_h: int
+
+    def row(self, value: float) -> int:
+        """The row of ``value`` on the y axis, clipped to [0, ``y_max``]."""
+        return self.bottom - round(min(max(value, 0.0), self.y_max) / self.y_max
+                                   * (self.bottom - self.top))
+
+
+def _plot_colour(i: int) -> tuple[int, int, int]:
+    """RGB of the ``i``-th series or segment (:data:`PLOT_COLOURS`, again after the tenth)."""
+    return tuple(int(c) for c in PLOT_COLOURS[i % len(PLOT_COLOURS)])
+
+
+def _plot_canvas(size: tuple[int, int]) -> np.ndarray:
+    """A white uint8 ``(H, W, 3)`` canvas of ``size = (H, W)``, checked to be a plot's size."""
+    height, width = (int(s) for s in size)
+    if height < 160 or width < 240:
+        raise InputError(f"size: expected (H, W) of at least (160, 240), got {tuple(size)}")
+    return np.full((height, width, 3), _PAPER, dtype=np.uint8)
+
+
+def _draw_axes(canvas: np.ndarray, y_max: float, names: Sequence[str], *, title: str,
+               x_title: str, y_title: str) -> _Axes:
+    """Draw a plot's frame on ``canvas`` (in place): the title, the y axis' title, both axes,
+    and the y axis from 0 to ``y_max`` with round ticks, their labels and grid lines; room is
+    left below the axes for two rows of x labels (and ``x_title``: see :func:`_draw_x_labels`)
+    and right of them for a legend naming ``names`` (see :func:`_draw_legend`)."""
+    height, width = canvas.shape[:2]
+    (_, text_h), _ = cv2.getTextSize("0", _FONT, _LABEL_SCALE, 1)
+    ticks = _nice_ticks(y_max, 5)
+    tick_width = max(cv2.getTextSize(t, _FONT, _LABEL_SCALE, 1)[0][0] for _, t in ticks)
+    legend_width = min(max(cv2.getTextSize(n, _FONT, _LABEL_SCALE, 1)[0][0]
+                           for n in names) + 34, width // 3)
+    left, right = tick_width + 12, width - legend_width - 12
+    top = 12 + (_TITLE_SPACE if title else 0) + (_TITLE_SPACE if y_title else 0)
+    bottom = height - 10 - 2 * text_h - (_TITLE_SPACE if x_title else 0)
+    if title:
+        _put_text(canvas, title, width // 2, 12 + text_h + 4, _TITLE_SCALE, centre=True)
+    if y_title:
+        _put_text(canvas[:, :right], y_title, 4, top - 8, _LABEL_SCALE)
+    black = np.array(_INK, dtype=np.uint8)
+    canvas[top:bottom + 1, left] = black
+    canvas[bottom, left:right + 1] = black
+    for fraction, text in ticks:
+        y = bottom - round(fraction * (bottom - top))
+        if fraction > 0:
+            canvas[y, left + 1:right + 1] = _GRID
+        canvas[y, left - 4:left] = black
+        (w, _), _ = cv2.getTextSize(text, _FONT, _LABEL_SCALE, 1)
+        cv2.putText(canvas, text, (left - 6 - w, y + text_h // 2), _FONT, _LABEL_SCALE, _INK,
+                    1, cv2.LINE_AA)
+    return _Axes(left, right, top, bottom, y_max, text_h)
+
+
+def _draw_x_labels(canvas: np.ndarray, axes: _Axes, labels: Sequence[str],
+                   x_title: str) -> tuple[list[int], float]:
+    """Draw evenly spaced x positions under ``axes`` (in place): a tick and ``labels`` (each
+    shrunk to fit its spacing), then ``x_title`` centred below them. Returns the column of
+    each position and their spacing, px."""
+    width = canvas.shape[1]
+    text_h = axes.text_h
+    step = (axes.right - axes.left) / len(labels)
+    xs = [round(axes.left + step * (i + 0.5)) for i in range(len(labels))]
+    for x, text in zip(xs, labels):
+        canvas[axes.bottom + 1:axes.bottom + 5, x] = _INK
+        cell = np.full((2 * text_h + 4, max(int(step) - 4, 8), 3), _PAPER, dtype=np.uint8)
+        _put_text(cell, text, cell.shape[1] // 2, text_h + 2, _LABEL_SCALE, centre=True)
+        x0 = max(x - cell.shape[1] // 2, 0)
+        x1 = min(x0 + cell.shape[1], width)
+        canvas[axes.bottom + 6:axes.bottom + 6 + cell.shape[0], x0:x1] = cell[:, :x1 - x0]
+    if x_title:
+        _put_text(canvas[:, :axes.right + 1], x_title, (axes.left + axes.right) // 2,
+                  canvas.shape[0] - 8, _LABEL_SCALE, centre=True)
+    return xs, step
+
+
+def _draw_legend(canvas: np.ndarray, axes: _Axes, names: Sequence[str], swatch: str) -> None:
+    """Draw the legend right of ``axes`` (in place): one row per name, top down, in
+    :data:`PLOT_COLOURS` order, its swatch a short line (``swatch="line"``) or a filled
+    square (``"box"``) before the name."""
+    for i, name in enumerate(names):
+        colour = _plot_colour(i)
+        y = axes.top + 8 + i * (axes.text_h + 10)
+        x = axes.right + 12
+        if swatch == "line":
+            cv2.line(canvas, (x, y), (x + 16, y), colour, 2, cv2.LINE_AA)
+        else:
+            canvas[y - 5:y + 6, x + 3:x + 14] = colour
+        _put_text(canvas[:, x + 20:], name, 0, y + axes.text_h // 2, _LABEL_SCALE)
 
 
 def line_plot(series: dict[str, Sequence[float]], x_labels: Sequence[str], *,
@@ -480,9 +596,7 @@ def line_plot(series: dict[str, Sequence[float]], x_labels: Sequence[str], *,
         >>> line_plot({"a": [0.1, 0.2, 0.4]}, ["0", "1", "2"]).shape
         (420, 720, 3)
     """
-    height, width = (int(s) for s in size)
-    if height < 160 or width < 240:
-        raise InputError(f"size: expected (H, W) of at least (160, 240), got {tuple(size)}")
+    canvas = _plot_canvas(size)
     labels = [str(x) for x in x_labels]
     if not labels:
         raise InputError("x_labels: expected at least one x position, got none")
@@ -502,59 +616,82 @@ def line_plot(series: dict[str, Sequence[float]], x_labels: Sequence[str], *,
         raise InputError(f"y_max: expected a positive number, got {y_max!r}")
     else:
         top = float(y_max)
-    canvas = np.full((height, width, 3), _PAPER, dtype=np.uint8)
-    (_, text_h), _ = cv2.getTextSize("0", _FONT, _LABEL_SCALE, 1)
-    ticks = _nice_ticks(top, 5)
-    tick_width = max(cv2.getTextSize(t, _FONT, _LABEL_SCALE, 1)[0][0] for _, t in ticks)
-    legend_width = min(max(cv2.getTextSize(n, _FONT, _LABEL_SCALE, 1)[0][0]
-                           for n in values) + 34, width // 3)
-    left, right = tick_width + 12, width - legend_width - 12
-    top_px = 12 + (_TITLE_SPACE if title else 0) + (_TITLE_SPACE if y_title else 0)
-    bottom = height - 10 - 2 * text_h - (_TITLE_SPACE if x_title else 0)
-    if title:
-        _put_text(canvas, title, width // 2, 12 + text_h + 4, _TITLE_SCALE, centre=True)
-    if y_title:
-        _put_text(canvas[:, :right], y_title, 4, top_px - 8, _LABEL_SCALE)
-    black = np.array(_INK, dtype=np.uint8)
-    canvas[top_px:bottom + 1, left] = black
-    canvas[bottom, left:right + 1] = black
-    for fraction, text in ticks:
-        y = bottom - round(fraction * (bottom - top_px))
-        if fraction > 0:
-            canvas[y, left + 1:right + 1] = (225, 225, 225)  # a light grid line
-        canvas[y, left - 4:left] = black
-        (w, _), _ = cv2.getTextSize(text, _FONT, _LABEL_SCALE, 1)
-        cv2.putText(canvas, text, (left - 6 - w, y + text_h // 2), _FONT, _LABEL_SCALE, _INK,
-                    1, cv2.LINE_AA)
-    count = len(labels)
-    step = (right - left) / count
-    xs = [round(left + step * (i + 0.5)) for i in range(count)]
-    for x, text in zip(xs, labels):
-        canvas[bottom + 1:bottom + 5, x] = black
-        cell = np.full((2 * text_h + 4, max(int(step) - 4, 8), 3), _PAPER, dtype=np.uint8)
-        _put_text(cell, text, cell.shape[1] // 2, text_h + 2, _LABEL_SCALE, centre=True)
-        x0 = max(x - cell.shape[1] // 2, 0)
-        x1 = min(x0 + cell.shape[1], width)
-        canvas[bottom + 6:bottom + 6 + cell.shape[0], x0:x1] = cell[:, :x1 - x0]
-    if x_title:
-        _put_text(canvas[:, :right + 1], x_title, (left + right) // 2, height - 8,
-                  _LABEL_SCALE, centre=True)
-    for i, (name, ys) in enumerate(values.items()):
-        colour = tuple(int(c) for c in PLOT_COLOURS[i % len(PLOT_COLOURS)])
-        points = [None if not np.isfinite(y) else
-                  (x, bottom - round(min(max(y, 0.0), top) / top * (bottom - top_px)))
-                  for x, y in zip(xs, ys)]
+    axes = _draw_axes(canvas, top, list(values), title=title, x_title=x_title,
+                      y_title=y_title)
+    xs, _ = _draw_x_labels(canvas, axes, labels, x_title)
+    for i, ys in enumerate(values.values()):
+        colour = _plot_colour(i)
+        points = [None if not np.isfinite(y) else (x, axes.row(y)) for x, y in zip(xs, ys)]
         for a, b in zip(points, points[1:]):
             if a is not None and b is not None:
                 cv2.line(canvas, a, b, colour, 2, cv2.LINE_AA)
         for p in points:
             if p is not None:
                 cv2.circle(canvas, p, PLOT_MARKER, colour, -1, cv2.LINE_AA)
-        y = top_px + 8 + i * (text_h + 10)
-        cv2.line(canvas, (right + 12, y), (right + 28, y), colour, 2, cv2.LINE_AA)
-        _put_text(canvas[:, right + 32:], name, 0, y + text_h // 2, _LABEL_SCALE)
+    _draw_legend(canvas, axes, list(values), "line")
     return canvas
 
 
-_TITLE_SPACE = 20
-"""Rows a title of :func:`line_plot` takes."""
+def stacked_bars(bars: dict[str, dict[str, float]], *, title: str = "", y_title: str = "",
+                 size: tuple[int, int] = (420, 720)) -> np.ndarray:
+    """A stacked bar chart for people to look at (no plotting library): one vertical bar per
+    entry of ``bars``, each a stack of its segments, on white, with axes, ticks, a title and
+    a legend.
+
+    The bars stand at evenly spaced x positions, labelled with their keys, each
+    :data:`BAR_FILL` of the spacing wide. A bar stacks its segments bottom up in the order of
+    the first bar's, segment ``i`` filled with :data:`PLOT_COLOURS` ``[i]`` and as tall as
+    its value (a segment of 0 takes no pixel), so the bar is as tall as its total. The y axis
+    runs from 0 to the tallest total (1 when every value is 0), with round ticks. The
+    legend, right of the axes, names the segments top down in that order.
+
+    Args:
+        bars: x label -> (segment name -> value), finite values >= 0 in the y axis' unit;
+            every bar has the same segment names (plain ASCII).
+        title, y_title: the plot's title (above) and the y axis' (above the axis); "" for
+            none.
+        size: ``(H, W)`` of the picture, at least 160 x 240.
+
+    Returns:
+        uint8 ``(H, W, 3)`` RGB.
+
+    Example:
+        >>> stacked_bars({"kitti": {"network": 2.0, "merge": 0.5},
+        ...               "cones": {"network": 1.2, "merge": 0.3}}).shape
+        (420, 720, 3)
+    """
+    canvas = _plot_canvas(size)
+    if not bars:
+        raise InputError("bars: expected at least one bar, got none")
+    stacks = {}
+    for label, segments in bars.items():
+        if not isinstance(segments, Mapping):
+            raise InputError(f"bars: expected a dict of segment name -> value for bar "
+                             f"{label!r}, got {type(segments).__name__}")
+        stacks[str(label)] = {str(name): value for name, value in segments.items()}
+    names = list(next(iter(stacks.values())))
+    if not names:
+        raise InputError(f"bars: expected at least one segment in bar "
+                         f"{next(iter(stacks))!r}, got none")
+    for label, segments in stacks.items():
+        if set(segments) != set(names):
+            raise InputError(f"bars: expected the segments of the first bar {names} in bar "
+                             f"{label!r}, got {list(segments)}")
+        for name, value in segments.items():
+            if not (isinstance(value, (int, float, np.number)) and np.isfinite(value)
+                    and value >= 0):
+                raise InputError(f"bars: expected a finite number >= 0 for segment {name!r} "
+                                 f"of bar {label!r}, got {value!r}")
+    totals = [sum(float(segments[n]) for n in names) for segments in stacks.values()]
+    axes = _draw_axes(canvas, max(totals) if max(totals) > 0 else 1.0, names, title=title,
+                      x_title="", y_title=y_title)
+    xs, step = _draw_x_labels(canvas, axes, list(stacks), "")
+    bar_width = max(round(step * BAR_FILL), 1)
+    for x, segments in zip(xs, stacks.values()):
+        x0, below = x - bar_width // 2, 0.0
+        for i, name in enumerate(names):
+            above = below + float(segments[name])
+            canvas[axes.row(above):axes.row(below), x0:x0 + bar_width] = _plot_colour(i)
+            below = above
+    _draw_legend(canvas, axes, names, "box")
+    return canvas

@@ -1,5 +1,9 @@
-"""lsn.viz: colour coding, Lidar points over the dimmed image, titles, colour bars, Fig. 7."""
+"""lsn.viz: colour coding, Lidar points over the dimmed image, titles, colour bars, Fig. 7,
+line plots and stacked bars."""
 
+import hashlib
+
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -329,3 +333,115 @@ def test_line_plot_errors_name_the_argument():
         line_plot({"a": [1]}, ["1"], size=(100, 400))
     with pytest.raises(ValueError, match="y_max: expected a positive number, got 0"):
         line_plot({"a": [1]}, ["1"], y_max=0)
+
+
+# line_plot's pictures before its axes, labels and legend were shared with stacked_bars
+# (sha256 of the uint8 arrays, drawn by OpenCV 5.1.0: another version may draw its text and
+# anti-aliased lines differently)
+LINE_PLOT_SHA256 = {
+    "titled": "a6351d979422d053a480270a94b4b12470460f2f6b637492f8b1701c5620c235",
+    "defaults_gap": "2efe011f94317653c289702deb4d364e596173ca4b1227286b43ac9f416a96a6",
+    "many": "43fdc8bf78201fc6cf120ed323b98bfef1ad55983b29e1566d1cc474de774336",
+    "empty": "4df6b05dfc428c2d8bac6ab83a9648bf815861f2776b1eee5d6f898dc6aa933e",
+}
+
+
+@pytest.mark.skipif(cv2.__version__ != "5.1.0", reason="the hashes are of OpenCV 5.1.0's "
+                    f"drawing, this is {cv2.__version__}")
+def test_line_plot_pictures_are_unchanged():
+    from lsn.viz import line_plot
+
+    pictures = {
+        "titled": line_plot({"low": [0.2, 0.2, 0.2], "high": [0.8, 0.8, 0.8],
+                             "rising": [0.0, 0.5, 1.0]}, ["a", "b", "c"], title="t",
+                            x_title="x", y_title="y", y_max=1.0, size=(300, 480)),
+        "defaults_gap": line_plot({"a": [0.5, np.nan, np.nan, 0.5]}, ["1", "2", "3", "4"]),
+        "many": line_plot({f"series number {i}": [i * 0.37 + j for j in range(6)]
+                           for i in range(12)}, [f"a long label {j}" for j in range(6)],
+                          title="a long title " * 8, y_title="seconds", x_title="frame",
+                          size=(200, 260)),
+        "empty": line_plot({"a": [np.nan, np.nan]}, ["1", "2"], y_title="y"),
+    }
+    for name, picture in pictures.items():
+        assert hashlib.sha256(picture.tobytes()).hexdigest() == LINE_PLOT_SHA256[name], name
+
+
+def _bar_columns(picture, colours):
+    """The centre column of each bar (left to right): runs of columns, left of the legend,
+    holding any of ``colours``."""
+    legend = picture.shape[1] * 2 // 3
+    filled = np.zeros(picture.shape[:2], bool)
+    for colour in colours:
+        filled |= (picture == np.array(colour, dtype=np.uint8)).all(axis=-1)
+    cols = np.flatnonzero(filled[:, :legend].any(axis=0))
+    if not cols.size:
+        return [], filled
+    runs = np.split(cols, np.flatnonzero(np.diff(cols) > 1) + 1)
+    return [int(run[len(run) // 2]) for run in runs], filled
+
+
+def test_stacked_bars_are_as_tall_as_their_totals():
+    from lsn.viz import PLOT_COLOURS, stacked_bars
+
+    picture = stacked_bars({"a": {"x": 1.0, "y": 1.0}, "b": {"x": 1.0, "y": 0.0},
+                            "c": {"x": 3.0, "y": 1.0}}, title="t", y_title="seconds",
+                           size=(300, 480))
+    assert picture.shape == (300, 480, 3) and picture.dtype == np.uint8
+    centres, filled = _bar_columns(picture, PLOT_COLOURS[:2])
+    assert len(centres) == 3 and centres == sorted(centres)
+    heights = np.array([filled[:, c].sum() for c in centres])
+    assert np.abs(heights - heights[2] * np.array([2, 1, 4]) / 4).max() <= 1
+    for c in centres:  # each bar a solid column of colour standing on the black x axis
+        rows = np.flatnonzero(filled[:, c])
+        black = np.flatnonzero((picture[:, c] == 0).all(axis=-1))
+        assert np.ptp(rows) + 1 == len(rows) and black[black > rows.max()].min() == rows.max() + 1
+
+
+def test_stacked_bars_stack_the_segments_bottom_up_in_their_colours():
+    from lsn.viz import PLOT_COLOURS, stacked_bars
+
+    picture = stacked_bars({"one": {"p": 2.0, "q": 1.0, "r": 3.0},
+                            "two": {"r": 1.0, "p": 1.0, "q": 0.0}})  # the first bar's order
+    centres, _ = _bar_columns(picture, PLOT_COLOURS[:3])
+    for centre, values in zip(centres, ((2, 1, 3), (1, 0, 1))):
+        column = picture[:, centre]
+        rows = [np.flatnonzero((column == np.array(c, dtype=np.uint8)).all(axis=-1))
+                for c in PLOT_COLOURS[:3]]
+        assert [len(r) > 0 for r in rows] == [v > 0 for v in values]  # 0 takes no pixel
+        present = [r for r in rows if len(r)]
+        for lower, upper in zip(present, present[1:]):
+            assert lower.min() == upper.max() + 1  # touching, the first segment lowest
+    legend = picture.shape[1] * 2 // 3
+    tops = [_pixels_of(picture[:, legend:], c)[0].min() for c in PLOT_COLOURS[:3]]
+    assert tops == sorted(tops)  # the legend names them top down, in order
+
+
+def test_stacked_bars_of_zeros_draw_axes_without_bars():
+    from lsn.viz import PLOT_COLOURS, stacked_bars
+
+    picture = stacked_bars({"a": {"x": 0.0}, "b": {"x": 0}})
+    assert _bar_columns(picture, PLOT_COLOURS[:1])[0] == []
+    assert (picture == 0).all(axis=-1).any()  # the axes are there
+
+
+def test_stacked_bars_errors_name_the_argument():
+    from lsn.viz import stacked_bars
+
+    with pytest.raises(ValueError, match="bars: expected at least one bar, got none"):
+        stacked_bars({})
+    with pytest.raises(ValueError, match="bars: expected at least one segment in bar 'a'"):
+        stacked_bars({"a": {}})
+    with pytest.raises(ValueError, match=r"bars: expected a dict of segment name -> value for "
+                                         r"bar 'a', got list"):
+        stacked_bars({"a": [1.0, 2.0]})
+    with pytest.raises(ValueError, match=r"bars: expected the segments of the first bar "
+                                         r"\['x', 'y'\] in bar 'b', got \['x', 'z'\]"):
+        stacked_bars({"a": {"x": 1, "y": 2}, "b": {"x": 1, "z": 2}})
+    with pytest.raises(ValueError, match="bars: expected a finite number >= 0 for segment 'y' "
+                                         "of bar 'a', got -1"):
+        stacked_bars({"a": {"x": 1, "y": -1}})
+    with pytest.raises(ValueError, match="for segment 'x' of bar 'b', got nan"):
+        stacked_bars({"a": {"x": 1}, "b": {"x": float("nan")}})
+    with pytest.raises(ValueError, match=r"size: expected \(H, W\) of at least \(160, 240\), "
+                                         r"got \(420, 200\)"):
+        stacked_bars({"a": {"x": 1}}, size=(420, 200))

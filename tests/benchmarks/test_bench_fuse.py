@@ -1,0 +1,68 @@
+"""benchmarks/bench_fuse.py's stages of one lsn.fuse call, on a tiny synthetic pair with a
+tiny network (the names and the sums, not the timings)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lsn
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_fuse.py"
+
+# A network small enough for 2 CPU cores (tests/test_fusion.py's), pooling windows that fit
+# a 48 x 96 pair.
+TINY = {
+    "image_encoder": {"type": "psm", "channels": 8, "width": 4, "blocks": [1, 1, 1, 1],
+                      "pool_sizes": [8, 4, 2, 1]},
+    "lidar_encoder": {"type": "sparse_conv", "channels": 4},
+    "matching": {"type": "hourglass", "max_disparity": 16, "channels": 4, "hourglasses": 1},
+}
+
+
+def load_bench():
+    if str(BENCH.parent) not in sys.path:  # its helpers sit beside it (bench_classical.py)
+        sys.path.insert(0, str(BENCH.parent))
+    spec = importlib.util.spec_from_file_location("bench_fuse", BENCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def pair():
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 256, (48, 96, 3), dtype=np.uint8)
+    right = np.roll(left, -4, axis=1)
+    lidar = np.zeros((48, 96), np.float32)
+    lidar[::5, ::3] = 4.0
+    return left, right, lidar
+
+
+def check(seconds, bench):
+    assert list(seconds) == [*bench.STAGES, "other", "whole call (profiled)"]
+    assert all(s >= 0 for s in seconds.values()), seconds
+    whole = seconds.pop("whole call (profiled)")
+    assert sum(seconds.values()) == pytest.approx(whole)  # "other" is the rest
+    assert sum(s for stage, s in seconds.items() if stage != "other") <= whole
+    for stage in ("inputs", "range", "classical matcher", "network", "merge", "confidence"):
+        assert seconds[stage] > 0, stage
+
+
+def test_the_stages_of_a_call_given_a_network_sum_to_at_most_the_whole(pair):
+    bench = load_bench()
+    net = lsn.create_model(TINY).eval()
+    seconds = bench.stages(*pair, model=net, progress=False, return_details=True)
+    check(seconds, bench)
+    assert seconds["model"] == 0  # lsn.fuse built no network
+
+
+def test_a_network_built_inside_is_the_model_stage(pair):
+    bench = load_bench()
+    seconds = bench.stages(*pair, model=TINY, pretrained=False, progress=False)
+    check(seconds, bench)
+    assert seconds["model"] > 0
