@@ -82,13 +82,18 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
     parser.add_argument("--plot", type=Path, default=None, help="draw the learning curve here")
+    parser.add_argument("--reference", type=Path, default=None,
+                        help="take the reference row's figures from this --json output of an "
+                        "earlier run (the scenes it has) instead of measuring them again")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     scenes = (synthetic_scenes(args.synthetic, tuple(args.size)) if args.synthetic
               else list(validation_scenes(lines=(64,))))
     started = time.perf_counter()
+    known = {} if args.reference is None else json.loads(args.reference.read_text())[REFERENCE]
     results = {"scenes": [s.name for s in scenes],
-               REFERENCE: {s.name: reference(s) for s in scenes}, "weights": {}}
+               REFERENCE: {s.name: known[s.name] if s.name in known else reference(s)
+                           for s in scenes}, "weights": {}}
     ref = float(np.mean(list(results[REFERENCE].values())))
     print(f"{len(scenes)} scenes; {REFERENCE}: mean bad-3 {ref:.4f} "
           f"({time.perf_counter() - started:.0f} s)", flush=True)
