@@ -42,7 +42,7 @@ Right after writing, the file is loaded and run on random inputs against eager P
 largest absolute difference, px, is in the :class:`ExportReport`.
 
 ONNX goes through ``torch.onnx.export(..., dynamo=True)``, which needs the ``onnx`` and
-``onnxscript`` packages (``pip install lsn[onnx]``; the legacy exporter cannot take the
+``onnxscript`` packages (:data:`INSTALL_ONNX`; the legacy exporter cannot take the
 shape-dependent pooling of the image encoder). TorchScript is ``torch.jit.trace``: the
 trace records the devices of the tensors it creates, so export on the device the file will
 run on; it loads without lsn (``torch.jit.load``, or ``torch::jit::load`` in C++). Both are
@@ -83,6 +83,10 @@ OUTPUT_NAME = "disparity"
 """The output of the exported ONNX graph."""
 
 ONNX_PACKAGES = ("onnx", "onnxscript")
+
+INSTALL_ONNX = ("pip install -e '.[onnx]' in a clone of lsn, or pip install 'lsn[onnx]' from a "
+                "package index")
+"""How to install the ``onnx`` extra (``onnx``, ``onnxscript``, ``onnxruntime``)."""
 """What ``torch.onnx.export(dynamo=True)`` needs besides torch (the ``onnx`` extra)."""
 
 
@@ -197,7 +201,7 @@ def check_max_disparity(value: Any, name: str = "max_disparity") -> int:
 def check_format(format: Any, name: str = "format") -> str:
     """``format`` if it is one of :data:`FORMATS` whose packages are installed, else
     InputError naming ``name`` (``onnx`` needs ``onnx`` and ``onnxscript``:
-    ``pip install lsn[onnx]``)."""
+    :data:`INSTALL_ONNX`)."""
     if format not in FORMATS:
         raise InputError(f"{name}: expected one of {', '.join(map(repr, FORMATS))}, got "
                          f"{format!r}")
@@ -206,7 +210,7 @@ def check_format(format: Any, name: str = "format") -> str:
         if missing:
             raise InputError(f"{name}: 'onnx' needs the package{'s' * (len(missing) > 1)} "
                              f"{' and '.join(missing)} (torch's ONNX exporter): "
-                             "pip install lsn[onnx]")
+                             f"{INSTALL_ONNX}")
     return format
 
 

@@ -232,5 +232,5 @@ def test_bad_max_disparity_is_named(value, tmp_path):
 def test_onnx_without_its_packages_says_what_to_install(monkeypatch, tmp_path):
     monkeypatch.setattr(export, "ONNX_PACKAGES", ("lsn_not_installed",))
     with pytest.raises(InputError, match=r"^format: 'onnx' needs the package lsn_not_installed "
-                       r".*pip install lsn\[onnx\]"):
+                       r".*pip install -e '\.\[onnx\]' in a clone"):
         export_model(tiny_model().eval(), tmp_path / "x.onnx", format="onnx", size=(H, W))

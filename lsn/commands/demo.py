@@ -10,7 +10,7 @@ from lsn.commands import UsageError, add_runtime_options, apply_runtime_options
 NAME = "demo"
 HELP = ("fuse a real stereo pair (Middlebury motorcycle, from scikit-image) with a simulated "
         "noisy 64-line Lidar, and compare with the ground truth")
-EXAMPLE = """lsn demo                          # full resolution, about 3 minutes on 2 CPU cores
+EXAMPLE = """lsn demo                          # full resolution, under a minute on 2 CPU cores
 lsn demo --out my_demo --steps 8   # adapt the weights to the pair first (slower)
 lsn demo --fast                    # a quick check: small image, few steps"""
 

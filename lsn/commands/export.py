@@ -34,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "or a PSMNet-family state dict), 'default' for the model's shipped "
                         "weights or 'none' for random weights")
     parser.add_argument("--format", default=None,
-                        help="onnx (needs pip install lsn[onnx]) or torchscript; default: "
+                        help="onnx (needs the onnx extra: pip install -e '.[onnx]' in a "
+                        "clone) or torchscript; default: "
                         "from --out's ending (.onnx; .pt, .ts)")
     parser.add_argument("--size", default=None, metavar="HxW",
                         help="the input size in px, fixed in the file, e.g. 256x512 (required)")
@@ -90,7 +91,7 @@ def _megabytes(n: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lsn.export import check_max_disparity, export_model, parse_size
+    from lsn.export import INSTALL_ONNX, check_max_disparity, export_model, parse_size
 
     fmt = _format(args)
     if args.size is None:
@@ -126,5 +127,5 @@ def run(args: argparse.Namespace) -> int:
         print("  not checked against eager PyTorch (--no-check)")
     else:
         print("  not checked against eager PyTorch: onnxruntime is not installed "
-              "(pip install lsn[onnx])")
+              f"({INSTALL_ONNX})")
     return 0

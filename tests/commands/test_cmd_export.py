@@ -74,4 +74,4 @@ def test_onnx_without_its_packages(run_lsn, tiny, monkeypatch):
     monkeypatch.setattr(lsn.export, "ONNX_PACKAGES", ("lsn_not_installed",))
     assert_one_line_error(run_lsn("export", tiny["checkpoint"], "--format", "onnx", "--size",
                                   "32x64"), "--format: 'onnx' needs the package "
-                          "lsn_not_installed", "pip install lsn[onnx]")
+                          "lsn_not_installed", "pip install -e '.[onnx]' in a clone")
