@@ -18,6 +18,7 @@ curve of ``docs/weights.md``.
     python benchmarks/bench_checkpoints.py lsn/weights/lidarstereonet-lite.safetensors \\
         pretraining/lite-kitti/step-*.safetensors --json curve.json --plot curve.png
     python benchmarks/bench_checkpoints.py WEIGHTS --synthetic 2 --size 64 128   # no shared data
+    python benchmarks/bench_checkpoints.py --merge a.json b.json --plot curve.png  # no measuring
 """
 
 from __future__ import annotations
@@ -85,26 +86,20 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--reference", type=Path, default=None,
                         help="take the reference row's figures from this --json output of an "
                         "earlier run (the scenes it has) instead of measuring them again")
+    parser.add_argument("--merge", action="store_true",
+                        help="WEIGHTS are --json outputs of earlier runs: print and draw their "
+                        "figures together, in that order, measuring nothing")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    scenes = (synthetic_scenes(args.synthetic, tuple(args.size)) if args.synthetic
-              else list(validation_scenes(lines=(64,))))
-    started = time.perf_counter()
-    known = {} if args.reference is None else json.loads(args.reference.read_text())[REFERENCE]
-    results = {"scenes": [s.name for s in scenes],
-               REFERENCE: {s.name: known[s.name] if s.name in known else reference(s)
-                           for s in scenes}, "weights": {}}
+    results = merged(args.weights) if args.merge else measure(args)
     ref = float(np.mean(list(results[REFERENCE].values())))
-    print(f"{len(scenes)} scenes; {REFERENCE}: mean bad-3 {ref:.4f} "
-          f"({time.perf_counter() - started:.0f} s)", flush=True)
+    print(f"{len(results['scenes'])} scenes; {REFERENCE}: mean bad-3 {ref:.4f}")
     print("| weights | network | lsn.fuse | network / ref | lsn.fuse / ref |")
     print("| --- | --- | --- | --- | --- |")
-    for weights in args.weights:
-        rows = evaluate(weights, scenes)
-        means = {k: float(np.mean([r[k] for r in rows.values()])) for k in ("network", "lsn.fuse")}
-        results["weights"][weights] = {"scenes": rows, "mean": means}
+    for weights, figures in results["weights"].items():
+        means = figures["mean"]
         print(f"| {weights} | {means['network']:.4f} | {means['lsn.fuse']:.4f} | "
-              f"{means['network'] / ref:.2f}x | {means['lsn.fuse'] / ref:.2f}x |", flush=True)
+              f"{means['network'] / ref:.2f}x | {means['lsn.fuse'] / ref:.2f}x |")
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=1) + "\n")
     if args.plot is not None:
@@ -117,7 +112,40 @@ def main(argv: list[str] | None = None) -> dict:
         series[REFERENCE] = [ref] * len(names)
         write_image(args.plot, line_plot(
             series, [step_of(w) for w in names], x_title="training step",
-            y_title="mean bad-3", title=f"Validation, {len(scenes)} real scenes, 64-line Lidar"))
+            y_title="mean bad-3", title=f"Validation, {len(results['scenes'])} real scenes, "
+            "64-line Lidar"))
+    return results
+
+
+def measure(args: argparse.Namespace) -> dict:
+    """The figures of every weights file of ``args`` (printed as they come)."""
+    scenes = (synthetic_scenes(args.synthetic, tuple(args.size)) if args.synthetic
+              else list(validation_scenes(lines=(64,))))
+    known = {} if args.reference is None else json.loads(args.reference.read_text())[REFERENCE]
+    results = {"scenes": [s.name for s in scenes],
+               REFERENCE: {s.name: known[s.name] if s.name in known else reference(s)
+                           for s in scenes}, "weights": {}}
+    for weights in args.weights:
+        started = time.perf_counter()
+        rows = evaluate(weights, scenes)
+        means = {k: float(np.mean([r[k] for r in rows.values()])) for k in ("network", "lsn.fuse")}
+        results["weights"][weights] = {"scenes": rows, "mean": means}
+        print(f"{weights}: network {means['network']:.4f}, lsn.fuse {means['lsn.fuse']:.4f} "
+              f"({time.perf_counter() - started:.0f} s)", flush=True)
+    return results
+
+
+def merged(paths: list[str]) -> dict:
+    """Earlier ``--json`` outputs as one, their weights in order; they must judge the same
+    scenes."""
+    results: dict = {}
+    for path in paths:
+        part = json.loads(Path(path).read_text())
+        if not results:
+            results = {"scenes": part["scenes"], REFERENCE: part[REFERENCE], "weights": {}}
+        elif part["scenes"] != results["scenes"]:
+            raise SystemExit(f"{path}: judged other scenes than {paths[0]}")
+        results["weights"].update(part["weights"])
     return results
 
 

@@ -42,3 +42,19 @@ def test_figures_per_weights_file_and_the_curve(tmp_path):
     mean = np.mean([r["lsn.fuse"] for r in first["scenes"].values()])
     assert abs(first["mean"]["lsn.fuse"] - mean) < 1e-12
     assert read_image(tmp_path / "c.png").ndim == 3
+
+
+def test_merge_prints_and_draws_earlier_outputs_without_measuring(tmp_path, monkeypatch):
+    bench = load_bench()
+    part = {"scenes": ["s"], bench.REFERENCE: {"s": 0.1},
+            "weights": {"w/step-100.safetensors": {"scenes": {"s": {"network": 0.2,
+                                                                      "lsn.fuse": 0.05}},
+                                                   "mean": {"network": 0.2, "lsn.fuse": 0.05}}}}
+    later = json.loads(json.dumps(part).replace("step-100", "step-200"))
+    for name, value in (("a.json", part), ("b.json", later)):
+        (tmp_path / name).write_text(json.dumps(value))
+    monkeypatch.setattr(bench, "evaluate", lambda *a: (_ for _ in ()).throw(AssertionError))
+    out = bench.main(["--merge", str(tmp_path / "a.json"), str(tmp_path / "b.json"),
+                      "--plot", str(tmp_path / "c.png")])
+    assert list(out["weights"]) == ["w/step-100.safetensors", "w/step-200.safetensors"]
+    assert read_image(tmp_path / "c.png").ndim == 3
