@@ -197,7 +197,8 @@ def prepare_pair(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any
     """Checked inputs of one pair at ``scale`` times their size.
 
     Args:
-        left, right: anything :func:`as_image` takes, the same size.
+        left, right: anything :func:`as_image` takes, the same size, both grey (KITTI 2012)
+            or both in colour: a grey view beside a colour one is refused.
         lidar_left, lidar_right: anything :func:`as_disparity` takes (px, 0 = no point), or
             None; a right map needs a left one.
         scale: images resized with antialiasing, Lidar points moved with
@@ -216,6 +217,12 @@ def prepare_pair(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any
                              f"got {x.shape[-2]} x {x.shape[-1]}")
     if lidars[0] is None and lidars[1] is not None:
         raise InputError("lidar_left: expected a map when lidar_right is given, got None")
+    grey = [bool(((x[:, 1:] - x[:, :1]) == 0).all()) for x in images]  # the same 3 channels
+    if grey[0] != grey[1]:
+        kinds = ["grey" if g else "colour" for g in grey]
+        raise InputError(f"right: expected a {kinds[0]} image like left, got a {kinds[1]} one "
+                         "(a pair is matched in one colour space: convert both to grey, or "
+                         "give both in colour)")
     small = scaled_size(size[0], size[1], scale)
     if small != size:
         images = [F.interpolate(x, size=small, mode="bilinear", align_corners=False,

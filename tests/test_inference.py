@@ -186,3 +186,19 @@ def test_points_that_miss_the_images_warn_and_bad_clouds_name_the_argument():
         as_points(np.ones((2, 3), bool))
     with pytest.raises(TypeError, match="expected points"):
         as_points("scan.bin")
+
+
+def test_a_grey_view_beside_a_colour_one_is_refused():
+    from lsn.inputs import prepare_pair
+
+    rng = np.random.default_rng(0)
+    colour = rng.integers(0, 256, (8, 12, 3), dtype=np.uint8)
+    grey = colour[..., 0]
+    for left, right in ((grey, grey), (colour, colour), (np.stack([grey] * 3, -1), grey)):
+        prepare_pair(left, right)  # both grey (a grey image as 3 equal channels too) or colour
+    with pytest.raises(ValueError, match=r"^right: expected a grey image like left, got a "
+                                         r"colour one \(a pair is matched in one colour space"):
+        prepare_pair(grey, colour)
+    with pytest.raises(ValueError, match=r"^right: expected a colour image like left, got a "
+                                         r"grey one"):
+        lsn.fuse(colour, grey, progress=False)
