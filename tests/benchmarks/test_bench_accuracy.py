@@ -3,21 +3,14 @@ its timings)."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
+from bench_loader import load_bench as load_script
 
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_accuracy.py"
+
 
 
 def load_bench():
-    if str(BENCH.parent) not in sys.path:  # its helpers sit beside it (vpp.py)
-        sys.path.insert(0, str(BENCH.parent))
-    spec = importlib.util.spec_from_file_location("bench_accuracy", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("bench_accuracy")
 
 
 def test_the_table_has_every_row_and_column_for_each_scene_and_the_mean(tmp_path):

@@ -2,27 +2,21 @@
 
 from __future__ import annotations
 
-import importlib.util
+from bench_loader import load_bench as load_script
+
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from lsn.io import read_image
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_checkpoints.py"
 SHIPPED = Path(__file__).resolve().parents[2] / "lsn" / "weights" / "lidarstereonet-lite"
 
 
 def load_bench():
-    if str(BENCH.parent) not in sys.path:  # its helpers sit beside it (bench_accuracy.py)
-        sys.path.insert(0, str(BENCH.parent))
-    spec = importlib.util.spec_from_file_location("bench_checkpoints", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("bench_checkpoints")
 
 
 def test_figures_per_weights_file_and_the_curve(tmp_path):

@@ -3,34 +3,20 @@ tiny network (the names and the sums, not the timings)."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
+from bench_loader import load_bench as load_script
+
 
 import numpy as np
 import pytest
 
 import lsn
+from tests.test_fusion import TINY  # a network small enough for 2 CPU cores
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_fuse.py"
 
-# A network small enough for 2 CPU cores (tests/test_fusion.py's), pooling windows that fit
-# a 48 x 96 pair.
-TINY = {
-    "image_encoder": {"type": "psm", "channels": 8, "width": 4, "blocks": [1, 1, 1, 1],
-                      "pool_sizes": [8, 4, 2, 1]},
-    "lidar_encoder": {"type": "sparse_conv", "channels": 4},
-    "matching": {"type": "hourglass", "max_disparity": 16, "channels": 4, "hourglasses": 1},
-}
 
 
 def load_bench():
-    if str(BENCH.parent) not in sys.path:  # its helpers sit beside it (bench_classical.py)
-        sys.path.insert(0, str(BENCH.parent))
-    spec = importlib.util.spec_from_file_location("bench_fuse", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("bench_fuse")
 
 
 @pytest.fixture(scope="module")
