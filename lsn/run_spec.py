@@ -5,6 +5,11 @@
               "crop": [256, 512], "superpixels": 1000},
      "train": {"steps": 4000, "lr": 0.001}}
 
+A spec may start from another one: ``"base"`` names a spec shipped in ``lsn/specs`` (or a JSON
+file, relative to this one), and the other fields change it, dictionaries merged key by key::
+
+    {"base": "pretrain-lite-kitti", "model": {"matching": {"max_disparity": 160}}}
+
 ``model`` is a preset name or a full model spec; ``data.dataset`` one of :data:`lsn.registries.DATASETS`,
 whose keyword arguments go in ``data.args`` (dataset roots included); ``train`` the
 :class:`~lsn.train.TrainOptions`. The training transforms are built from ``data``:
@@ -146,10 +151,59 @@ class RunSpec(Options):
         return model_spec(value) if isinstance(value, str) else value
 
 
+SPECS = Path(__file__).resolve().parent / "specs"
+"""Where the shipped run specs live (``lsn train NAME``)."""
+
+
+def shipped_specs() -> list[str]:
+    """Names of the run specs shipped in ``lsn/specs``."""
+    return sorted(p.stem for p in SPECS.glob("*.json"))
+
+
+def shipped_spec(name: str) -> Path | None:
+    """The run spec ``name`` shipped in ``lsn/specs``, or None."""
+    return SPECS / f"{name}.json" if name in shipped_specs() else None
+
+
+def merged(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``changes``: dictionaries merged key by key, anything else replaced."""
+    out = dict(base)
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            value = merged(out[key], value)
+        out[key] = value
+    return out
+
+
+def _resolve_base(value: Any, folder: Path | None, chain: tuple[str, ...] = ()) -> Any:
+    """``value`` with its ``"base"`` spec (and the base's own base) merged under it."""
+    if not isinstance(value, dict) or "base" not in value:
+        return value
+    name = value["base"]
+    if not isinstance(name, str):
+        raise SpecError(f"run.base: expected the name of a shipped spec or a JSON file, got "
+                        f"{name!r}")
+    path = shipped_spec(name)
+    if path is None:
+        path = Path(name) if folder is None else folder / name
+        if not path.is_file():
+            raise SpecError(f"run.base: expected the name of a shipped spec "
+                            f"({', '.join(shipped_specs())}) or a JSON file, got {name!r}")
+    if str(path.resolve()) in chain:
+        raise SpecError(f"run.base: {name!r} is its own base (through {' -> '.join(chain)})")
+    base = _resolve_base(read_json(path), path.parent, chain + (str(path.resolve()),))
+    if not isinstance(base, dict):
+        raise SpecError(f"run.base: {name!r} is not a JSON object")
+    return merged(base, {k: v for k, v in value.items() if k != "base"})
+
+
 def run_spec(value: Any) -> RunSpec:
-    """A :class:`RunSpec` from a JSON file path, a dict or a spec."""
+    """A :class:`RunSpec` from a JSON file path, a dict or a spec; a ``"base"`` field names
+    the spec it starts from (see the module's docstring)."""
     if isinstance(value, RunSpec):
         return value
+    folder = None
     if isinstance(value, str) or hasattr(value, "__fspath__"):
+        folder = Path(value).parent
         value = read_json(value)
-    return validate(RunSpec, value, "run")
+    return validate(RunSpec, _resolve_base(value, folder), "run")

@@ -41,19 +41,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_runtime_options(parser)
 
 
-SPECS = Path(__file__).resolve().parent.parent / "specs"
-
-
-def shipped_specs() -> list[str]:
-    """Names of the run specs shipped in ``lsn/specs``."""
-    return sorted(p.stem for p in SPECS.glob("*.json"))
-
-
-def shipped_spec(name: str) -> Path | None:
-    """The run spec ``name`` shipped in ``lsn/specs``, or None."""
-    return SPECS / f"{name}.json" if name in shipped_specs() else None
-
-
 def run(args: argparse.Namespace) -> int:
     import difflib
     import sys
@@ -62,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
     from lsn.pretrained import save_weights
     from lsn.files import atomic_write_bytes
-    from lsn.run_spec import run_spec
+    from lsn.run_spec import run_spec, shipped_spec, shipped_specs
     from lsn.train import Trainer, TrainingDiverged
 
     if args.steps is not None and args.steps < 0:

@@ -366,18 +366,60 @@ def test_unknown_spec_name(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("name", ["pretrain-lite", "pretrain-lite-supervised",
-                                  "pretrain-lite-real", "pretrain-lite-kitti"])
+                                  "pretrain-lite-real", "pretrain-lite-kitti",
+                                  "pretrain-lite-kitti-160"])
 def test_the_shipped_run_specs_are_valid(name):
-    from lsn.commands.train import shipped_spec, shipped_specs
-    from lsn.run_spec import run_spec
+    from lsn.run_spec import run_spec, shipped_spec, shipped_specs
 
     assert name in shipped_specs()
     spec = run_spec(shipped_spec(name))
-    assert spec.model.matching.max_disparity == 96
-    if name == "pretrain-lite-kitti":  # the real-data recipe: real frames, guided proxies
+    wide = name == "pretrain-lite-kitti-160"
+    assert spec.model.matching.max_disparity == (160 if wide else 96)
+    if name.startswith("pretrain-lite-kitti"):  # the real-data recipe: real frames, guided proxies
         assert spec.data.dataset == "kitti_raw" and spec.data.proxy_matcher == "census-sgm"
         assert spec.data.flip and spec.data.colour > 0 and spec.model.loss.proxy is not None
         assert spec.model.loss.supervised is None
+        assert spec.data.proxy == (160 if wide else 96)
+
+
+def test_a_run_spec_changes_its_base_field_by_field(tmp_path):
+    from lsn.run_spec import run_spec, shipped_spec
+
+    base = run_spec(shipped_spec("pretrain-lite-kitti"))
+    path = tmp_path / "child.json"
+    path.write_text(json.dumps({"base": "pretrain-lite-kitti",
+                                "model": {"matching": {"max_disparity": 128}},
+                                "train": {"steps": 7}}))
+    child = run_spec(path)
+    assert child.model.matching.max_disparity == 128 and child.train.steps == 7
+    # every field not named is the base's, nested ones included
+    assert child.model.matching.channels == base.model.matching.channels
+    assert child.model.image_encoder == base.model.image_encoder
+    assert child.data == base.data and child.train.lr == base.train.lr
+    # a base given as a file, relative to the spec that names it, with its own base
+    (tmp_path / "grandchild.json").write_text(json.dumps({"base": "child.json",
+                                                          "train": {"lr": 0.5}}))
+    grandchild = run_spec(tmp_path / "grandchild.json")
+    assert grandchild.train.lr == 0.5 and grandchild.train.steps == 7
+    assert grandchild.model.matching.max_disparity == 128
+
+
+@pytest.mark.parametrize("base, needles", [
+    ("pretrain-lite-kity", ["run.base", "pretrain-lite-kitti", "'pretrain-lite-kity'"]),
+    (3, ["run.base", "3"]),
+    ("loop.json", ["run.base", "its own base"]),
+])
+def test_a_bad_base_is_named(tmp_path, base, needles):
+    from lsn.run_spec import run_spec
+    from lsn.spec import SpecError
+
+    (tmp_path / "loop.json").write_text(json.dumps({"base": "loop.json"}))
+    path = tmp_path / "child.json"
+    path.write_text(json.dumps({"base": base}))
+    with pytest.raises(SpecError) as error:
+        run_spec(path)
+    for needle in needles:
+        assert needle in str(error.value)
 
 
 @pytest.mark.parametrize("edit, needles", [
