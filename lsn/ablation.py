@@ -41,7 +41,7 @@ import torch
 from torch import Tensor
 
 from lsn.build import model_spec
-from lsn.errors import InputError
+from lsn.errors import InputError, size_text
 from lsn.evaluation import evaluate_model
 from lsn.factory import merge_changes
 from lsn.inference import right_lidar_from_left
@@ -153,7 +153,7 @@ def cpu_scale(steps: int = 60, *, shared: str | Path | None = None,
                  {"steps": int(steps), "lr": lr, "checkpoint_every": 50, "seed": 0},
                  SHIPPED["lidarstereonet-lite"], evaluate,
                  f"lidarstereonet-lite from the shipped weights, batch 1, crop "
-                 f"{crop[0]}x{crop[1]}, lr {lr:g}, on synthetic scenes + the real unlabeled "
+                 f"{size_text(*crop)}, lr {lr:g}, on synthetic scenes + the real unlabeled "
                  "Middlebury 2014 pairs",
                  f"judged on {len(scenes)} real validation scenes, {lines}-line simulated "
                  f"Lidar, at {eval_scale:g}x size")

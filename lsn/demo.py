@@ -43,7 +43,7 @@ from lsn.data.kitti_constants import KITTI_LINES
 from lsn.data.noise import simulate_lidar_map
 from lsn.disparity_range import choose_range
 from lsn.files import atomic_write_bytes
-from lsn.fusion import ADAPT_STEPS, MODEL, SCALE, fuse
+from lsn.fusion import ADAPT_SCALE, ADAPT_STEPS, MODEL, fuse
 from lsn.io import write_disparity_png, write_image
 from lsn.metrics import evaluate
 from lsn.pretrained import SHIPPED
@@ -128,15 +128,15 @@ def _metrics(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
 
 
 def run_demo(out_dir: str | Path = "lsn-demo", *, steps: int = ADAPT_STEPS,
-             scale: float = SCALE, size: float = 1.0, seed: int = 0, device: Any = None,
+             adapt_scale: float = ADAPT_SCALE, size: float = 1.0, seed: int = 0, device: Any = None,
              progress: bool = True, pretrained: bool | str = True) -> DemoResult:
     """Run the demo and write its pictures and ``metrics.json`` to ``out_dir``.
 
     Args:
         out_dir: output folder (created).
         steps: adaptation steps of the fusion and of the stereo-only network.
-        scale: working scale of the adaptation (see :func:`lsn.fuse`); the prediction runs
-            at the pair's size.
+        adapt_scale: working scale of the adaptation (see :func:`lsn.fuse`); the
+            prediction runs at the pair's size.
         size: the pair is first resized by this factor (1 = the full 500 x 741; tests use
             less); the metrics are at that size.
         seed: seeds the Lidar simulation and the adaptation.
@@ -175,7 +175,7 @@ def run_demo(out_dir: str | Path = "lsn-demo", *, steps: int = ADAPT_STEPS,
     rows["census SGM guided + Lidar fill"] = _metrics(sgbm_lidar_fill(guided, lidar), gt)
     rows["census SGM guided, holes filled"] = _metrics(fill_holes(guided.disparity), gt)
 
-    common = dict(adapt_steps=steps, scale=scale, device=device, progress=progress, seed=seed,
+    common = dict(adapt_steps=steps, adapt_scale=adapt_scale, device=device, progress=progress, seed=seed,
                   model=MODEL, pretrained=pretrained, return_details=True)
     start = time.perf_counter()
     stereo = fuse(left, right, None, **common)
@@ -202,7 +202,7 @@ def run_demo(out_dir: str | Path = "lsn-demo", *, steps: int = ADAPT_STEPS,
                         max_disparity=top, filter_name="Verify")
     weights = (f"shipped ({SHIPPED[MODEL].name})" if pretrained is True
                else "random" if pretrained is False else str(pretrained))
-    notes = {"steps": steps, "scale": scale, "size": list(gt.shape), "seed": seed,
+    notes = {"steps": steps, "adapt_scale": adapt_scale, "size": list(gt.shape), "seed": seed,
              "weights": weights,
              "lidar_points": int((lidar > 0).sum()),
              "lidar_wrong_1px": float(wrong[lidar > 0].mean()) if (lidar > 0).any() else 0.0}

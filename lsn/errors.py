@@ -8,6 +8,11 @@ Each is also the built-in type a caller would expect (a :class:`InputError` is a
 from __future__ import annotations
 
 
+def size_text(height: int, width: int) -> str:
+    """A size as lsn writes it everywhere (messages, progress lines): ``"375 x 1242 (H x W)"``."""
+    return f"{height} x {width} (H x W)"
+
+
 class LsnError(Exception):
     """Base of every error lsn raises for bad input (arguments, files, specs, checkpoints)."""
 

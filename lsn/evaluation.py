@@ -60,15 +60,19 @@ def _summary(acc: MetricAccumulator) -> dict[str, dict[str, dict[str, float | No
 
 def evaluate_model(net: torch.nn.Module, dataset: Any, *, max_frames: int | None = None,
                    bf16: bool = False, clean_lidar: bool | None = None, scale: float = 1.0,
-                   progress: bool = False, on_frame: Callable[[dict], None] | None = None
-                   ) -> dict[str, Any]:
+                   classical: Any = None, progress: bool = False,
+                   on_frame: Callable[[dict], None] | None = None) -> dict[str, Any]:
     """The paper's metrics of ``net`` on ``dataset`` (frames without ``gt_left`` skipped).
 
     Args:
         net: a :class:`~lsn.model.LidarStereoNet` (see :func:`lsn.create_model`).
         dataset: any lsn dataset (samples as :mod:`lsn.data.sample`), untransformed.
         max_frames: evaluate the first ``max_frames`` frames with ground truth only.
-        bf16, clean_lidar, scale: as :func:`lsn.inference.predict`.
+        bf16, clean_lidar, scale: as :func:`lsn.predict`.
+        classical: None scores the network alone (:func:`lsn.predict`); a classical matcher
+            (``"census-sgm"``, ``"sgbm"``, a :data:`lsn.CLASSICAL` spec) scores :func:`lsn.fuse`
+            with ``net`` merged with it (what ``lsn infer`` writes and ``docs/accuracy.md``
+            reports).
         progress: a progress bar on stderr.
         on_frame: called with each frame's record (``name``, ``seconds``, ``metrics``).
 
@@ -79,7 +83,7 @@ def evaluate_model(net: torch.nn.Module, dataset: Any, *, max_frames: int | None
              "model": {region: {"pooled": {metric: value}, "mean": {...}}},
              "lidar": {...} (only where frames have Lidar),
              "per_image": [{"name", "seconds", "lidar_points", "metrics": {...}}],
-             "options": {"bf16", "clean_lidar", "scale"}}
+             "options": {"bf16", "clean_lidar", "scale", "classical"}}
 
         Metric values are fractions (bad pixels, density, delta), px (EPE) or m (RMSE, Sq
         Rel); None where nothing could be evaluated.
@@ -87,6 +91,7 @@ def evaluate_model(net: torch.nn.Module, dataset: Any, *, max_frames: int | None
     Raises:
         ValueError: the dataset has no frame with ground truth.
     """
+    from lsn.fusion import fuse
     from lsn.inference import predict
     from lsn.progress import progress as progress_bar
 
@@ -108,10 +113,14 @@ def evaluate_model(net: torch.nn.Module, dataset: Any, *, max_frames: int | None
         frame_start = time.perf_counter()
         lidar_left = sample["lidar_left"]
         has_lidar = bool((lidar_left > 0).any())
-        pred = predict(net, sample["left"], sample["right"],
-                       lidar_left if has_lidar else None,
-                       sample["lidar_right"] if has_lidar else None,
-                       bf16=bf16, clean_lidar=clean_lidar, scale=scale).cpu()
+        lidars = (lidar_left, sample["lidar_right"]) if has_lidar else (None, None)
+        if classical is None:
+            pred = predict(net, sample["left"], sample["right"], *lidars, bf16=bf16,
+                           clean_lidar=clean_lidar, scale=scale).cpu()
+        else:
+            pred = torch.from_numpy(fuse(
+                sample["left"], sample["right"], *lidars, model=net, classical=classical,
+                bf16=bf16, clean_lidar=clean_lidar, scale=scale, progress=False))[None, None]
         kw = dict(focal=sample["focal"], baseline=sample["baseline"],
                   doffs=sample.get("doffs", 0.0), gt_noc=sample.get("gt_noc_left"),
                   names=sample["name"])
@@ -139,7 +148,7 @@ def evaluate_model(net: torch.nn.Module, dataset: Any, *, max_frames: int | None
         results["lidar"] = _summary(lidar_acc)
     results["per_image"] = per_image
     results["options"] = {"bf16": bool(bf16), "clean_lidar": clean_lidar,
-                          "scale": float(scale)}
+                          "scale": float(scale), "classical": classical}
     return results
 
 

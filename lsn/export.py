@@ -64,7 +64,7 @@ from typing import Any, Iterator
 import torch
 from torch import Tensor, nn
 
-from lsn.disparity_range import using_range
+from lsn.disparity_range import round_up16, using_range
 from lsn.errors import InputError, InputTypeError
 from lsn.files import atomic_write_bytes
 from lsn.filters import FeedbackFilter, RobustOnly
@@ -244,8 +244,9 @@ def export_model(net: nn.Module, path: str | Path, *, format: str, size: Any,
         format: ``"onnx"`` (``torch.onnx.export(dynamo=True)``; needs ``onnx`` and
             ``onnxscript``) or ``"torchscript"`` (``torch.jit.trace``).
         size: the input size, fixed in the file: ``"HxW"`` or ``(H, W)`` px.
-        max_disparity: the range D in px, fixed in the file: a positive multiple of 16;
-            None: the network's own (``net.max_disparity``).
+        max_disparity: the range D in px, fixed in the file: a positive multiple of 16, at
+            most the width rounded up to 16 (as :func:`lsn.predict` caps it); None: the
+            network's own (``net.max_disparity``), capped the same way.
         clean_lidar: put the test-time Verify cleaning in the graph (a first pass of the
             network, then the model spec's Lidar filter; ``feedback`` without a spec).
         check: run the written file on random inputs against eager PyTorch.
@@ -264,8 +265,13 @@ def export_model(net: nn.Module, path: str | Path, *, format: str, size: Any,
         raise InputTypeError(f"net: expected a network with float32 parameters, got "
                              f"{'none' if parameter is None else parameter.dtype}")
     device = parameter.device
-    own = int(net.max_disparity)
+    widest = round_up16(size[1])  # the widest range lsn.fuse and lsn.predict run at
+    own = min(int(net.max_disparity), widest)
     chosen = own if max_disparity is None else check_max_disparity(max_disparity)
+    if chosen > widest:
+        raise InputError(f"max_disparity: expected at most {widest} px for images "
+                         f"{size[1]} px wide (a range wider than the image finds nothing more, "
+                         f"and lsn.predict never runs one), got {chosen}")
     path = Path(path)
     lidar_filter = None
     if clean_lidar:

@@ -39,7 +39,7 @@ from torch import Tensor, nn
 
 from lsn.errors import InputError
 from lsn.filters.base import FilterOutput
-from lsn.filters.robust_only import robust_only
+from lsn.filters.robust_only import robust_only_filter
 
 Mode = Literal["full", "type2", "type1"]
 
@@ -143,7 +143,7 @@ class FeedbackLoop:
             inputs = targets = (None, None)
             masks = (None, None)
         elif mode == "type1":
-            raw = robust_only(None, lidar_left, None, lidar_right)
+            raw = robust_only_filter(None, lidar_left, None, lidar_right)
             inputs = targets = (lidar_left, lidar_right)
             masks = (raw.mask_left, raw.mask_right)
         else:

@@ -17,6 +17,7 @@ on the validation scenes.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -34,8 +35,8 @@ from lsn.disparity_range import DisparityRange, round_up16, using_range
 from lsn.errors import InputError
 from lsn.factory import create_model
 from lsn.inference import default_device, predict, right_lidar_from_left, working_range
-from lsn.inputs import as_image, lidar_maps_from_points, prepare_pair
-from lsn.resize import resize_map, upsample_disparity
+from lsn.inputs import as_disparity, as_image, lidar_maps_from_points, prepare_pair
+from lsn.resize import resize_map, resize_nearest, upsample_disparity
 from lsn.io import to_uint8
 from lsn.data.segments import superpixels
 from lsn.random_state import seeded
@@ -49,7 +50,7 @@ ADAPT_STEPS = 0
 (``docs/accuracy.md``): 8 steps cost ~90 s on a KITTI frame and moved bad-3 by 0.001, and
 made the demo pair worse; adaptation stays available (``adapt_steps=``)."""
 
-SCALE = 0.75
+ADAPT_SCALE = 0.75
 """Default working scale of :func:`fuse`'s adaptation (when it runs)."""
 
 LR = 1e-4
@@ -83,25 +84,26 @@ MODEL = "lidarstereonet-lite"
 
 @dataclass
 class FuseResult:
-    """What :func:`fuse` returns with ``return_details=True``. Maps at the prediction's scale are (h, w), px of
-    that scale.
+    """What :func:`fuse` returns with ``return_details=True``: every map at the input's
+    size H x W, disparities in px of the input, whatever ``scale`` the pipeline ran at.
 
     Attributes:
-        disparity: (H, W) float32 dense left disparity, input pixels: the merge.
+        disparity: (H, W) float32 dense left disparity: the merge.
         confidence: (H, W) float32 in [0, 1], of ``disparity`` (:mod:`lsn.confidence`:
             the network's spread, blended with the agreement of the kept Lidar points and
             of the pixels the classical matcher kept).
         network: (H, W) float32, the network's own disparity before the merge.
-        network_confidence: (h, w) float32 in [0, 1], the network's own confidence c_net
+        network_confidence: (H, W) float32 in [0, 1], the network's own confidence c_net
             (the spread of its distribution alone, :mod:`lsn.confidence`).
-        lidar_left: (h, w) the Lidar at the prediction's scale (0 = no point); None
-            without Lidar.
-        kept_left: (h, w) bool, the Lidar points the Verify test keeps (the model's
+        lidar_left: (H, W) float32, the Lidar in the left view (0 = no point; projected
+            from the scan with ``calibration``); None without Lidar.
+        kept_left: (H, W) bool, the Lidar points the Verify test keeps (the model's
             filter, e.g. ``|D - D^s| <= max(3 px, 5 %)``) against the network's prediction
             from the raw Lidar, which is the Verify pass's left view (with ``clean_lidar``:
             against the prediction from the cleaned Lidar); None without Lidar.
-        classical: the classical matcher's result at (h, w), or None when off.
-        source: (h, w) uint8, what each pixel of the merge took
+        classical: the classical matcher's result (H, W) (resized by the nearest pixel
+            from the working scale), or None when off.
+        source: (H, W) uint8, what each pixel of the merge took
             (:data:`lsn.confidence_merge.NETWORK` or ``CLASSICAL``).
         range: the disparity range the network ran with (:mod:`lsn.disparity_range`).
         records: the adaptation's per-step log records (loss terms, kept/removed counts).
@@ -120,12 +122,13 @@ class FuseResult:
 
 
 def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None, *,
-         calibration: Any = None, model: Any = MODEL, pretrained: bool | str = True, adapt_steps: int = ADAPT_STEPS,
-         scale: float = SCALE, predict_scale: float = 1.0, lr: float = LR,
+         calibration: Any = None, model: Any = MODEL, pretrained: bool | str | None = None,
+         device: str | torch.device | None = None, scale: float = 1.0,
          max_disparity: float | str | None = "auto", classical: Any = CLASSICAL_MATCHER,
-         device: str | torch.device | None = None, bf16: bool = False,
-         clean_lidar: bool | None = None, progress: bool = True, seed: int = 0,
-         return_details: bool = False) -> np.ndarray | FuseResult:
+         bf16: bool = False, clean_lidar: bool | None = None, adapt_steps: int = ADAPT_STEPS,
+         adapt_scale: float = ADAPT_SCALE, lr: float = LR, progress: bool = True,
+         seed: int = 0, return_details: bool = False,
+         predict_scale: float | None = None) -> np.ndarray | FuseResult:
     """Dense disparity of one rectified stereo pair fused with its Lidar.
 
     The pipeline (each step measured on the real validation scenes, ``docs/accuracy.md``):
@@ -144,6 +147,14 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
 
     The caller's random state (Python, NumPy, torch, CUDA) is left as it was.
 
+    :func:`fuse` and :func:`lsn.predict` are one family: the same names for the same
+    things (``left, right, lidar_left, lidar_right``, ``scale``, ``max_disparity``, ``bf16``,
+    ``clean_lidar``, ``return_details``). Where they differ: :func:`fuse` builds its network
+    (``model=``, a keyword, the shipped lite weights by default) and merges it with a
+    classical matcher; :func:`lsn.predict` runs the network it is given (its first argument)
+    alone. :func:`fuse` returns NumPy ``(H, W)`` (a pipeline's end); :func:`lsn.predict` a
+    ``(1, 1, H, W)`` tensor on the model's device (a network's output, for more torch code).
+
     Args:
         left, right: the rectified pair, numpy ``(H, W, 3)`` (uint8, or float in [0, 1])
             or tensors ``(3, H, W)`` / ``(1, 3, H, W)`` in [0, 1].
@@ -155,30 +166,36 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             z-buffered forward warping (or projected from the scan).
         calibration: with a raw scan, the rig's calibration (an :class:`lsn.data.Calibration`
             or a KITTI / lsn calibration file) that projects it into both views.
-        model: a network from :func:`lsn.create_model` (used as it is, on its device), or
-            what :func:`lsn.create_model` takes: a preset, spec or spec file (the lite
-            preset by default).
-        pretrained: for a ``model`` that is not a network yet: True (its shipped weights;
-            an error where none exist), a weights file, or False (random weights).
-        adapt_steps: self-supervised optimisation steps on this input before predicting
-            (0, the default: predict with the weights as they are; see :data:`ADAPT_STEPS`).
-        scale: working scale of the adaptation (0.5: half the input's width and height).
-        predict_scale: working scale of the prediction (1: the input's size).
-        lr: Adam's learning rate for the adaptation.
+        model: a network from :func:`lsn.create_model` (used as it is, on its device:
+            ``pretrained`` and ``device`` are then refused), or what :func:`lsn.create_model`
+            takes: a preset, spec or spec file (the lite preset by default).
+        pretrained: for a ``model`` that is not a network yet: True (the default: its
+            shipped weights; an error where none exist), a weights file, or False (random
+            weights).
+        device: torch device for a network built here; None: cuda when available, else cpu.
+        scale: working scale of the prediction and of the classical matcher (1: the input's
+            size; 0.5: half its width and height, about 4x faster); every map returned is
+            at the input's size.
         max_disparity: the range searched, px of the input: ``"auto"`` (from the data), a
             number (a warning when the Lidar needs more), or None (the network's own).
         classical: the classical matcher to merge with: a :data:`lsn.CLASSICAL` name, spec
             or dict (``"census-sgm"``, guided by the Lidar; ``"sgbm"``), or None (the
             network's disparity alone).
-        device: torch device for a network built here; None: cuda when available, else cpu.
         bf16: run the network under bfloat16 autocast (:func:`lsn.predict`).
         clean_lidar: the network's prediction takes the Lidar after a Verify pass
             (:func:`lsn.predict`); None: the model spec's ``feedback.at_test``.
+        adapt_steps: self-supervised optimisation steps on this input before predicting
+            (0, the default: predict with the weights as they are; see :data:`ADAPT_STEPS`).
+        adapt_scale: working scale of the adaptation (0.5: half the input's width and
+            height).
+        lr: Adam's learning rate for the adaptation.
         progress: show a progress bar while adapting.
         seed: seeds the adaptation (same inputs and seed, same result on one machine).
         return_details: return a :class:`FuseResult` (the per-pixel confidence, the
             network's own disparity, the classical one, the cleaned Lidar, the range, the
             adaptation's log) instead of the disparity alone.
+        predict_scale: the old name of ``scale`` (a DeprecationWarning); ``scale`` was the
+            adaptation's scale before lsn 0.2, now ``adapt_scale``.
 
     Returns:
         ``(H, W)`` float32 disparity of the left view, in pixels of the input (or a
@@ -190,11 +207,22 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
         >>> lsn.fuse(left, right, progress=False).shape
         (32, 64)
     """
+    if predict_scale is not None:
+        warnings.warn("fuse(predict_scale=) is now fuse(scale=) (the adaptation's scale, "
+                      "scale= before lsn 0.2, is adapt_scale=)", DeprecationWarning,
+                      stacklevel=2)
+        scale = predict_scale
     if int(adapt_steps) != adapt_steps or adapt_steps < 0:
         raise InputError(f"adapt_steps: expected a whole number >= 0, got {adapt_steps!r}")
-    for name, value in (("scale", scale), ("predict_scale", predict_scale)):
-        if not 0 < value <= 1:
+    for name, value in (("scale", scale), ("adapt_scale", adapt_scale)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 1:
             raise InputError(f"{name}: expected 0 < {name} <= 1, got {value!r}")
+    if isinstance(model, torch.nn.Module):
+        for name, value in (("pretrained", pretrained), ("device", device)):
+            if value is not None:
+                raise InputError(f"{name}: expected None with a network as model (it runs as "
+                                 f"given, on its device: load its weights or move it before "
+                                 f"the call), got {value!r}")
     matcher = None if classical is None else CLASSICAL.build(classical)
     if calibration is not None:
         if lidar_left is None or lidar_right is not None:
@@ -202,15 +230,15 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                              "scan as lidar_left (N x 3 or N x 4 points) and no lidar_right")
         lidar_left, lidar_right = lidar_maps_from_points(
             lidar_left, calibration, tuple(as_image(left, "left").shape[-2:]))
-    images, lidars, size = _inputs(left, right, lidar_left, lidar_right, predict_scale)
+    images, lidars, size = _inputs(left, right, lidar_left, lidar_right, scale)
     if isinstance(model, torch.nn.Module):
         dev = next(model.parameters()).device
     else:
         dev = default_device() if device is None else torch.device(device)
     with seeded(seed, dev):  # random weights (pretrained=False); the caller's state is kept
         net = model if isinstance(model, torch.nn.Module) else create_model(
-            model, pretrained=pretrained).to(dev)
-        chosen = working_range(net, images, lidars, max_disparity, predict_scale)
+            model, pretrained=True if pretrained is None else pretrained).to(dev)
+        chosen = working_range(net, images, lidars, max_disparity, scale)
         pair = [to_uint8(x) for x in images]
         lidar_np = None if lidars[0] is None else lidars[0][0, 0].cpu().numpy()
         found = None if matcher is None else match(matcher, pair[0], pair[1],
@@ -221,9 +249,9 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             hints[1] = right_lidar_from_left(hints[0])
         records: list[dict[str, Any]] = []
         if adapt_steps > 0:
-            with using_range(net, round_up16(chosen.max_disparity * scale / predict_scale)):
+            with using_range(net, round_up16(chosen.max_disparity * adapt_scale / scale)):
                 trainer = adaptation(net, left, right, lidar_left, lidar_right,
-                                     steps=adapt_steps, scale=scale, lr=lr,
+                                     steps=adapt_steps, scale=adapt_scale, lr=lr,
                                      progress=progress, seed=seed)
             records = trainer.fit()
             net = trainer.net.eval()
@@ -232,34 +260,61 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                 own = predict(net, images[0], images[1], hints[0], hints[1], bf16=bf16,
                               clean_lidar=clean_lidar, max_disparity=None)
             own_confidence = network_confidence(scores, *own.shape[-2:])[0, 0].cpu().numpy()
-            kept = None
-            if lidars[0] is not None and return_details:  # only FuseResult reports it
-                # the Verify test on the pass that ran: the prediction from the raw Lidar
-                # is the Verify pass's left view (with clean_lidar, the Update pass's)
-                kept = build_filter(net.spec.filter)(own.float(), lidars[0].to(own.device)
-                                                     ).mask_left[0, 0].cpu().numpy()
     own = own[0, 0].cpu().numpy()
     merged = confidence_merge(own, found, pair[0], pair[1], fill_holes=lidars[0] is None,
                               network_confidence=own_confidence)
-    out = torch.from_numpy(merged.disparity)[None, None]
-    disparity = upsample_disparity(out, size)[0, 0].numpy().astype(np.float32)
+    disparity = _disparity_at(merged.disparity, size)
     if not return_details:
         return disparity
-    lidar_kept = None if lidar_np is None else np.where(kept, lidar_np, 0.0)
-    sure = None if found is None else np.where(found.valid, found.disparity, 0.0)
-    confidence = blend(own_confidence, merged.disparity, (lidar_kept, LIDAR_WEIGHT),
+    network = _disparity_at(own, size)
+    classical_maps = None if found is None else _classical_at(found, size)
+    kept = lidar_input = lidar_kept = None
+    if lidar_np is not None:
+        # the Verify test on the pass that ran: the prediction from the raw Lidar is the
+        # Verify pass's left view (with clean_lidar, the Update pass's), at the input's size
+        lidar_full = lidars[0] if size == tuple(lidars[0].shape[-2:]) else as_disparity(
+            lidar_left, "lidar_left")
+        kept = build_filter(net.spec.filter)(torch.from_numpy(network)[None, None],
+                                             lidar_full.cpu()).mask_left[0, 0].numpy()
+        lidar_input = lidar_full[0, 0].cpu().numpy()
+        lidar_kept = np.where(kept, lidar_input, 0.0)
+    own_confidence = _map_at(own_confidence, size)
+    sure = None if found is None else np.where(classical_maps.valid,
+                                                classical_maps.disparity, 0.0)
+    confidence = blend(own_confidence, disparity, (lidar_kept, LIDAR_WEIGHT),
                        (sure, CLASSICAL_WEIGHT))
-    return FuseResult(disparity=disparity,
-                      confidence=resize_map(torch.from_numpy(confidence)[None, None], size)
-                      [0, 0].numpy(),
-                      network=upsample_disparity(torch.from_numpy(own)[None, None], size)[0, 0]
-                      .numpy().astype(np.float32),
-                      network_confidence=own_confidence, lidar_left=lidar_np, kept_left=kept,
-                      classical=found, source=merged.source, range=chosen, records=records)
+    return FuseResult(disparity=disparity, confidence=confidence, network=network,
+                      network_confidence=own_confidence, lidar_left=lidar_input,
+                      kept_left=kept, classical=classical_maps,
+                      source=resize_nearest(merged.source, size), range=chosen,
+                      records=records)
+
+
+def _disparity_at(disparity: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A dense (h, w) disparity of the working scale as float32 (H, W), px of ``size``."""
+    out = upsample_disparity(torch.from_numpy(disparity)[None, None], size)
+    return out[0, 0].numpy().astype(np.float32)
+
+
+def _map_at(values: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A dense (h, w) map (a confidence) resized bilinearly to ``size``, float32."""
+    return resize_map(torch.from_numpy(values)[None, None], size)[0, 0].numpy().astype(
+        np.float32)
+
+
+def _classical_at(found: ClassicalDisparity, size: tuple[int, int]) -> ClassicalDisparity:
+    """The classical matcher's maps at ``size`` (nearest pixel: a valid pixel is never
+    blended with an invalid one), disparities in px of ``size``."""
+    if tuple(found.disparity.shape) == tuple(size):
+        return found
+    ratio = size[1] / found.disparity.shape[1]
+    return ClassicalDisparity(resize_nearest(found.disparity, size) * np.float32(ratio),
+                              resize_nearest(found.confidence, size),
+                              resize_nearest(found.valid, size))
 
 
 def adaptation(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
-               lidar_right: Any = None, *, steps: int, scale: float = SCALE, lr: float = LR,
+               lidar_right: Any = None, *, steps: int, scale: float = ADAPT_SCALE, lr: float = LR,
                progress: bool = True, seed: int = 0) -> Trainer:
     """The :class:`~lsn.train.Trainer` that adapts ``net`` to one pair (what :func:`fuse`
     runs for ``adapt_steps`` steps): the pair at ``scale`` with its SLIC superpixels as a

@@ -21,7 +21,9 @@ Example:
 
 from __future__ import annotations
 
+import warnings
 from contextlib import nullcontext
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -34,7 +36,7 @@ from lsn.inputs import as_disparity, prepare_pair
 from lsn.io import to_uint8
 from lsn.resize import resize_map, upsample_disparity
 
-__all__ = ["default_device", "predict", "right_lidar_from_left", "working_range"]
+__all__ = ["PredictResult", "default_device", "predict", "right_lidar_from_left", "working_range"]
 
 
 def right_lidar_from_left(lidar_left: Any) -> Tensor:
@@ -85,24 +87,49 @@ def _clean(net: torch.nn.Module, left: Tensor, right: Tensor, lidar_left: Tensor
     return out.lidar_left, out.lidar_right
 
 
-def predict(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
-            lidar_right: Any = None, *, bf16: bool = False, clean_lidar: bool | None = None,
-            scale: float = 1.0, max_disparity: int | str | None = "auto",
-            return_confidence: bool = False) -> Tensor | tuple[Tensor, Tensor]:
+@dataclass
+class PredictResult:
+    """What :func:`predict` returns with ``return_details=True``: maps at the input's size.
+
+    Attributes:
+        disparity: ``(1, 1, H, W)`` float32 left disparity, px of the input, on the model's
+            device.
+        confidence: ``(1, 1, H, W)`` float32 in [0, 1] (:mod:`lsn.confidence`: the spread of
+            the network's distribution over disparities, blended with the agreement of the
+            Lidar points it was given, the cleaned ones with ``clean_lidar``), bilinearly
+            resized from the working scale.
+        range: the disparity range the network ran with (:mod:`lsn.disparity_range`), px of
+            the working scale.
+    """
+
+    disparity: Tensor
+    confidence: Tensor
+    range: DisparityRange
+
+
+def predict(model: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
+            lidar_right: Any = None, *, scale: float = 1.0,
+            max_disparity: int | str | None = "auto", bf16: bool = False,
+            clean_lidar: bool | None = None, return_details: bool = False,
+            return_confidence: bool | None = None
+            ) -> Tensor | PredictResult | tuple[Tensor, Tensor]:
     """The left view's dense disparity of one stereo pair, without gradients.
 
+    :func:`predict` and :func:`lsn.fuse` are one family: the same names for the same things
+    (``left, right, lidar_left, lidar_right``, ``scale``, ``max_disparity``, ``bf16``,
+    ``clean_lidar``, ``return_details``). Where they differ: :func:`predict` runs the
+    network it is given (``model``, its first argument) alone, and returns a ``(1, 1, H, W)``
+    tensor on the model's device (a network's output, for more torch code);
+    :func:`lsn.fuse` builds its network (``model=``, a keyword, the shipped lite weights
+    by default), merges it with a classical matcher, and returns NumPy ``(H, W)``.
+
     Args:
-        net: a :class:`~lsn.model.LidarStereoNet` (:func:`lsn.create_model` gives one in eval
-            mode; its mode is used as it is).
+        model: a :class:`~lsn.model.LidarStereoNet` (:func:`lsn.create_model` gives one in
+            eval mode; its mode and device are used as they are).
         left, right: the rectified pair, anything :func:`lsn.inputs.as_image` takes, the same size.
         lidar_left, lidar_right: Lidar disparity maps in pixels (0 = no point), anything
             :func:`lsn.inputs.as_disparity` takes, or None. A missing right map is derived from the
             left one (:func:`right_lidar_from_left`); no Lidar at all is pure stereo.
-        bf16: run under bfloat16 autocast (CPU or GPU); the output is float32 anyway.
-        clean_lidar: first a Verify pass (the feedback loop at test time) removes the Lidar
-            points that disagree with the network, then the prediction uses the rest; None:
-            the model spec's ``feedback.at_test`` (False in the paper, which feeds the raw
-            Lidar at test time).
         scale: run the network at ``scale`` times the input size (images resized with
             antialiasing, Lidar points moved with :func:`lsn.resize.resize_sparse_disparity`), then
             upsample the disparity bilinearly to the input size and multiply it by
@@ -111,16 +138,26 @@ def predict(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
             Lidar's range, or SGBM's without a Lidar (:func:`lsn.disparity_range.choose_range`:
             never below the network's own); a number is used as it is (a warning when the
             Lidar needs more); None keeps the network's own range.
-        return_confidence: also return the per-pixel confidence (:mod:`lsn.confidence`:
-            the spread of the network's distribution over disparities, blended with the
-            agreement of the Lidar points it was given, the cleaned ones with
-            ``clean_lidar``).
+        bf16: run under bfloat16 autocast (CPU or GPU); the output is float32 anyway.
+        clean_lidar: first a Verify pass (the feedback loop at test time) removes the Lidar
+            points that disagree with the network, then the prediction uses the rest; None:
+            the model spec's ``feedback.at_test`` (False in the paper, which feeds the raw
+            Lidar at test time).
+        return_details: return a :class:`PredictResult` (the disparity, its per-pixel
+            confidence, the range) instead of the disparity alone.
+        return_confidence: the old form of ``return_details`` (a DeprecationWarning): a
+            ``(disparity, confidence)`` tuple.
 
     Returns:
-        ``(1, 1, H, W)`` float32 disparity in pixels, on the model's device; with
-        ``return_confidence``, ``(disparity, confidence)``, the confidence ``(1, 1, H, W)``
-        float32 in [0, 1] (bilinearly resized from the working scale).
+        ``(1, 1, H, W)`` float32 disparity in pixels, on the model's device (or a
+        :class:`PredictResult` holding it).
     """
+    net = model
+    if return_confidence is not None:
+        warnings.warn("predict(return_confidence=True) is now predict(return_details=True), "
+                      "which returns a PredictResult (.disparity, .confidence, .range)",
+                      DeprecationWarning, stacklevel=2)
+    details = bool(return_details or return_confidence)
     if clean_lidar is None:
         spec = getattr(net, "spec", None)
         clean_lidar = bool(spec is not None and spec.feedback.at_test)
@@ -128,11 +165,11 @@ def predict(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
     images, lidars, size = prepare_pair(left, right, lidar_left, lidar_right, scale)
     left_t, right_t = (x.to(device=device, dtype=dtype) for x in images)
     lidar_l, lidar_r = (None if x is None else x.to(device=device, dtype=dtype) for x in lidars)
-    chosen = working_range(net, images, lidars, max_disparity, scale).max_disparity
-    catch = capture_scores(net) if return_confidence else nullcontext()
+    chosen = working_range(net, images, lidars, max_disparity, scale)
+    catch = capture_scores(net) if details else nullcontext()
     with torch.no_grad(), torch.autocast(device_type=device.type, dtype=torch.bfloat16,
-                                         enabled=bool(bf16)), using_range(net, chosen), \
-            catch as scores:
+                                         enabled=bool(bf16)), \
+            using_range(net, chosen.max_disparity), catch as scores:
         if lidar_l is not None and lidar_r is None:
             lidar_r = right_lidar_from_left(lidar_l)
         if clean_lidar and lidar_l is not None:
@@ -141,9 +178,13 @@ def predict(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
             lidar_r = None if lidar_r is None else lidar_r.to(dtype)
         out = net(left_t, right_t, lidar_l, lidar_r, both_views=False)
     disparity = out.left.detach().to(torch.float32)
-    if not return_confidence:
+    if not details:
         return upsample_disparity(disparity, size)
-    return upsample_disparity(disparity, size), _confidence(scores, disparity, lidar_l, size)
+    result = PredictResult(upsample_disparity(disparity, size),
+                           _confidence(scores, disparity, lidar_l, size), chosen)
+    if return_confidence and not return_details:
+        return result.disparity, result.confidence
+    return result
 
 
 def _confidence(scores: Scores, disparity: Tensor, lidar: Tensor | None,

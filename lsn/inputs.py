@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from lsn.errors import InputError, InputTypeError
+from lsn.errors import InputError, InputTypeError, size_text
 from lsn.resize import resize_sparse_disparity, scaled_size
 
 
@@ -213,10 +213,16 @@ def prepare_pair(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any
     size = tuple(images[0].shape[-2:])
     for name, x in (("right", images[1]), ("lidar_left", lidars[0]), ("lidar_right", lidars[1])):
         if x is not None and tuple(x.shape[-2:]) != size:
-            raise InputError(f"{name}: expected the size of left (H x W = {size[0]} x {size[1]}), "
-                             f"got {x.shape[-2]} x {x.shape[-1]}")
+            raise InputError(f"{name}: expected the size of left, {size_text(*size)}, "
+                             f"got {size_text(*x.shape[-2:])}")
     if lidars[0] is None and lidars[1] is not None:
         raise InputError("lidar_left: expected a map when lidar_right is given, got None")
+    for name, x in (("lidar_left", lidars[0]), ("lidar_right", lidars[1])):
+        if x is not None and float(x.max()) >= size[1]:
+            raise InputError(
+                f"{name}: expected disparities below the image's width ({size[1]} px), got up "
+                f"to {float(x.max()):.6g} px; a KITTI 16-bit disparity PNG holds 256 x the "
+                "disparity: divide it by 256, or read it with lsn.io.read_disparity_png")
     grey = [bool(((x[:, 1:] - x[:, :1]) == 0).all()) for x in images]  # the same 3 channels
     if grey[0] != grey[1]:
         kinds = ["grey" if g else "colour" for g in grey]

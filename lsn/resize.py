@@ -6,6 +6,7 @@ values by the ratio of the widths.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
@@ -48,6 +49,18 @@ def resize_map(values: Tensor, size: tuple[int, int]) -> Tensor:
     if tuple(values.shape[-2:]) == tuple(size):
         return values
     return F.interpolate(values, size=size, mode="bilinear", align_corners=False)
+
+
+def resize_nearest(values: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A (h, w) array (labels, a mask, a sparse map) resized to ``size = (H, W)`` by the
+    nearest pixel (each output pixel takes the input pixel its centre falls in); its values
+    as they are, its dtype kept."""
+    height, width = values.shape[:2]
+    if (height, width) == tuple(size):
+        return values
+    rows = np.minimum((np.arange(size[0]) + 0.5) * height / size[0], height - 1).astype(int)
+    cols = np.minimum((np.arange(size[1]) + 0.5) * width / size[1], width - 1).astype(int)
+    return np.ascontiguousarray(values[rows[:, None], cols[None, :]])
 
 
 def upsample_disparity(disparity: Tensor, size: tuple[int, int]) -> Tensor:

@@ -3,6 +3,9 @@
 import pytest
 import torch
 
+# the gate of the tests that need the shared data: skip without it, fail under LSN_REQUIRE_DATA
+from shared_data import pytest_configure, pytest_runtest_setup  # noqa: F401
+
 
 @pytest.fixture(scope="session", autouse=True)
 def one_thread():

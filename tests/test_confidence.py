@@ -120,11 +120,16 @@ def test_predict_confidence_leaves_the_disparity_as_it_was(scale):
     lidar = np.zeros((64, 128), np.float32)
     lidar[::4, ::5] = 3.0
     plain = lsn.predict(net, left, right, lidar, scale=scale)
-    disparity, confidence = lsn.predict(net, left, right, lidar, scale=scale,
-                                        return_confidence=True)
-    assert torch.equal(plain, disparity)
+    result = lsn.predict(net, left, right, lidar, scale=scale, return_details=True)
+    assert isinstance(result, lsn.PredictResult) and torch.equal(plain, result.disparity)
+    confidence = result.confidence
     assert confidence.shape == (1, 1, 64, 128) and confidence.dtype == torch.float32
     assert (confidence >= 0).all() and (confidence <= 1).all()
+    assert result.range.max_disparity >= net.max_disparity
+    # the old flag still gives the old tuple, with a warning
+    with pytest.warns(DeprecationWarning, match="return_details"):
+        old = lsn.predict(net, left, right, lidar, scale=scale, return_confidence=True)
+    assert torch.equal(old[0], plain) and torch.equal(old[1], confidence)
 
 
 def test_predict_confidence_rises_where_the_lidar_agrees():
@@ -140,10 +145,10 @@ def test_predict_confidence_rises_where_the_lidar_agrees():
     points[::4, ::5] = True
     agreeing = np.where(points, first, 0.0).astype(np.float32)
     wrong = np.where(points, first + 30.0, 0.0).astype(np.float32)
-    _, c_agree = lsn.predict(net, left, right, agreeing, return_confidence=True,
-                             max_disparity=None)
-    _, c_wrong = lsn.predict(net, left, right, wrong, return_confidence=True,
-                             max_disparity=None)
+    c_agree = lsn.predict(net, left, right, agreeing, return_details=True,
+                          max_disparity=None).confidence
+    c_wrong = lsn.predict(net, left, right, wrong, return_details=True,
+                          max_disparity=None).confidence
     assert c_agree[0, 0].numpy()[points].mean() > c_wrong[0, 0].numpy()[points].mean() + 0.2
 
 
@@ -155,12 +160,23 @@ def test_fuse_details_carry_a_confidence(pair):  # noqa: F811
     assert r.confidence.shape == left.shape[:2] and r.confidence.dtype == np.float32
     assert (r.confidence >= 0).all() and (r.confidence <= 1).all()
     assert r.network_confidence.shape == left.shape[:2]
-    # where the merge took SGBM, SGBM agrees with the output: the blend can only rise
-    from lsn.confidence_merge import CLASSICAL
+    # the module's formula, pixel by pixel, from the maps the result reports:
+    # c = (c_net + w_l a_l + w_s a_s) / (1 + w_l + w_s), a = exp(-|d - m| / 2 px), at the kept
+    # Lidar points and at the classical matcher's kept pixels
+    from lsn.confidence import AGREEMENT_SCALE, CLASSICAL_WEIGHT, LIDAR_WEIGHT
 
-    took = r.source == CLASSICAL
-    assert took.any()
-    assert (r.confidence[took] >= r.network_confidence[took] - 1e-6).all()
+    d = r.disparity.astype(np.float64)
+    kept = np.where(r.kept_left, r.lidar_left, 0.0)
+    sure = np.where(r.classical.valid, r.classical.disparity, 0.0)
+    total = r.network_confidence.astype(np.float64).copy()
+    weights = np.ones_like(total)
+    for measured, weight in ((kept, LIDAR_WEIGHT), (sure, CLASSICAL_WEIGHT)):
+        for y, x in zip(*np.nonzero(measured > 0)):
+            total[y, x] += weight * np.exp(-abs(d[y, x] - measured[y, x]) / AGREEMENT_SCALE)
+            weights[y, x] += weight
+    np.testing.assert_allclose(r.confidence, total / weights, atol=1e-5)
+    # and it is not c_net alone: the measurements moved it where they exist
+    assert np.abs(r.confidence - r.network_confidence)[(kept > 0) | (sure > 0)].max() > 1e-3
 
 
 # -- sparsification ------------------------------------------------------------------------

@@ -14,6 +14,7 @@ import warnings
 import pytest
 import torch
 from model_tiny import H, W, pair, tiny_model
+from shared_data import require_module
 
 import lsn.export as export
 import lsn.matching.regression as regression
@@ -30,6 +31,8 @@ TORCHSCRIPT_TOL = 2e-4
 """px: largest |TorchScript - eager| allowed."""
 ONNX_TOL = 1e-3
 """px: largest |onnxruntime - eager| allowed."""
+ONNX_PACKAGES = ("onnx", "onnxscript", "onnxruntime")
+"""The ``onnx`` extra: without it the ONNX tests skip (fail under ``LSN_REQUIRE_DATA``)."""
 
 
 def eager(net, left, right, lidar_left=None, lidar_right=None):
@@ -162,9 +165,8 @@ def test_an_unexported_filter_is_refused():
 # -- ONNX ------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def onnx_file(tmp_path_factory):
-    pytest.importorskip("onnx")
-    pytest.importorskip("onnxscript")
-    pytest.importorskip("onnxruntime")
+    for name in ONNX_PACKAGES:
+        require_module(name)
     net = tiny_model().eval()
     path = tmp_path_factory.mktemp("onnx") / "tiny.onnx"
     return net, path, export_model(net, path, format="onnx", size=(H, W))
@@ -194,8 +196,8 @@ def test_onnx_export_checked_with_onnxruntime(onnx_file):
 @pytest.mark.slow
 def test_onnx_export_with_the_lidar_cleaning(tmp_path):
     """The Verify pass and the filter export too (torch.export, no fallback)."""
-    for name in ("onnx", "onnxscript", "onnxruntime"):
-        pytest.importorskip(name)
+    for name in ONNX_PACKAGES:
+        require_module(name)
     report = export_model(tiny_model().eval(), tmp_path / "c.onnx", format="onnx",
                           size=(H, W), clean_lidar=True)
     assert report.clean_lidar and report.max_abs_difference < ONNX_TOL

@@ -79,17 +79,48 @@ def test_adaptation_changes_the_result_reproducibly(pair):
     assert once.kept_left.sum() <= (once.lidar_left > 0).sum()
 
 
-def test_scale_returns_the_input_size_in_input_pixels(pair):
-    from lsn.resize import upsample_disparity
-
+def test_scale_runs_the_prediction_smaller_and_returns_every_map_at_the_input_size(pair):
     left, right, lidar = pair
     big = [np.repeat(np.repeat(x, 2, 0), 2, 1) for x in (left, right)]
     lidar2 = np.zeros((128, 256), np.float32)
     lidar2[::2, ::2] = lidar * 2
-    assert lsn.fuse(*big, lidar2, adapt_steps=0, **{**KW, "scale": 0.5}).shape == (128, 256)
-    # disparities of the working size come back in pixels of the input: x W / w
-    up = upsample_disparity(torch.full((1, 1, 64, 128), 5.0), (128, 256))
-    assert up.shape == (1, 1, 128, 256) and torch.allclose(up, torch.tensor(10.0))
+    net = lsn.create_model(TINY, pretrained=False)
+    kw = {k: v for k, v in KW.items() if k not in ("model", "pretrained")}
+    out = lsn.fuse(*big, lidar2, adapt_steps=0, return_details=True, model=net,
+                   **{**kw, "scale": 0.5})
+    for name in ("disparity", "confidence", "network", "network_confidence", "lidar_left",
+                 "kept_left", "source"):
+        assert getattr(out, name).shape == (128, 256), name
+    for name in ("disparity", "confidence", "valid"):
+        assert getattr(out.classical, name).shape == (128, 256), name
+    # the network ran at half the size: it is lsn.predict's prediction at scale 0.5, in px of
+    # the input, and not the prediction at full size
+    half = lsn.predict(net, *big, lidar2, scale=0.5)[0, 0].numpy()
+    full = lsn.predict(net, *big, lidar2)[0, 0].numpy()
+    np.testing.assert_allclose(out.network, half, atol=1e-4)
+    assert np.abs(out.network - full).max() > 1e-2
+    # the Lidar is the input's, and the Verify test keeps a subset of its points
+    np.testing.assert_array_equal(out.lidar_left, lidar2)
+    assert not (out.kept_left & (lidar2 == 0)).any() and out.kept_left.any()
+    # the classical maps are the working scale's, by the nearest pixel, in px of the input
+    assert (out.classical.disparity[~out.classical.valid] == 0).all()
+    assert out.classical.disparity.max() <= 2 * out.range.max_disparity
+
+
+def test_a_network_as_model_refuses_the_arguments_it_would_ignore(pair):
+    left, right, lidar = pair
+    net = lsn.create_model(TINY, pretrained=False)
+    for kwargs, needle in ((dict(pretrained=True), "pretrained"), (dict(device="cpu"), "device")):
+        with pytest.raises(ValueError, match=needle) as error:
+            lsn.fuse(left, right, lidar, model=net, progress=False, **kwargs)
+        assert "network as model" in str(error.value)
+
+
+def test_predict_scale_is_the_old_name_of_scale(pair):
+    left, right, lidar = pair
+    with pytest.warns(DeprecationWarning, match="scale"):
+        old = lsn.fuse(left, right, lidar, **{**KW, "scale": 1.0}, predict_scale=0.5)
+    np.testing.assert_array_equal(old, lsn.fuse(left, right, lidar, **{**KW, "scale": 0.5}))
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -97,6 +128,8 @@ def test_scale_returns_the_input_size_in_input_pixels(pair):
     (dict(adapt_steps=1.5), "adapt_steps"),
     (dict(scale=0.0), "scale"),
     (dict(scale=1.5), "scale"),
+    (dict(adapt_scale=0.0), "adapt_scale"),
+    (dict(adapt_scale=True), "adapt_scale"),
 ])
 def test_bad_options_name_the_argument(pair, kwargs, message):
     left, right, lidar = pair
@@ -116,6 +149,15 @@ def test_bad_inputs_name_the_argument(pair):
         lsn.fuse(left, right, bad, adapt_steps=0, **KW)
     with pytest.raises(ValueError, match="lidar_left"):
         lsn.fuse(left, right, -lidar, adapt_steps=0, **KW)
+
+
+def test_a_kitti_png_not_divided_by_256_is_named_with_the_fix(pair):
+    left, right, lidar = pair
+    raw = (lidar * 256).astype(np.uint16)  # what a KITTI disparity PNG holds
+    with pytest.raises(ValueError) as error:
+        lsn.fuse(left, right, raw, adapt_steps=0, **KW)
+    for needle in ("lidar_left", "128 px", "1024", "divide it by 256", "read_disparity_png"):
+        assert needle in str(error.value)
 
 
 def test_nearest_fill_against_brute_force():

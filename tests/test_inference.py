@@ -162,7 +162,7 @@ def test_read_only_arrays_are_taken_quietly(pair):
 
 def test_predict_size_mismatch_names_the_argument(pair):
     left, right, lidar = pair
-    with pytest.raises(ValueError, match=r"right: expected the size of left \(H x W = 32 x 48\)"):
+    with pytest.raises(ValueError, match=r"right: expected the size of left, 32 x 48 \(H x W\), got 32 x 40"):
         predict(tiny_net(), left, right[:, :40])
     with pytest.raises(ValueError, match="lidar_left: expected the size of left"):
         predict(tiny_net(), left, right, lidar[:30])

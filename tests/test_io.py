@@ -5,14 +5,12 @@ import pytest
 import torch
 from PIL import Image
 
-from lsn.data.sample import sample_data_dir
 from lsn.io import (read_depth_png, read_disparity_png, read_image, read_pfm, read_points,
                     read_raw_image, write_depth_png, write_disparity_png, write_image, write_pfm,
                     write_points)
+from shared_data import DATA, needs_shared_data
 
-DATA = sample_data_dir()
-needs_data = pytest.mark.skipif(DATA is None, reason="real sample data not found: set "
-                                "LSN_SHARED_DATA or place it at <repo>/../shared/data")
+needs_data = needs_shared_data()
 
 
 def sparse(shape=(12, 20), seed=0, high=200.0):

@@ -103,3 +103,24 @@ def test_lsn_list_and_build_model_pick_the_plugin_up(site, capsys, monkeypatch):
         out = model(torch.rand(1, 3, 32, 64), torch.rand(1, 3, 32, 64))
     assert type(model.image_encoder).__module__ == "lsn_tiny"
     assert tuple(out.left.shape) == (1, 1, 32, 64)
+
+
+def test_no_submodule_is_shadowed_by_a_name_of_its_package():
+    """``import lsn.x.y as m`` gives the module y, for every module of lsn: no package binds a
+    function or class under the name of one of its modules (as ``lsn.fuse`` once did), and
+    ``lsn`` holds no name ``lsn``."""
+    import importlib
+    import pkgutil
+    import types
+
+    import lsn
+
+    assert not hasattr(lsn, "lsn")
+    for info in pkgutil.walk_packages(lsn.__path__, "lsn."):
+        if info.name.startswith("lsn.__main__"):
+            continue
+        module = importlib.import_module(info.name)
+        parent, _, child = info.name.rpartition(".")
+        bound = getattr(importlib.import_module(parent), child)
+        assert isinstance(bound, types.ModuleType) and bound is module, (
+            f"lsn: {parent}.{child} is {bound!r}, not the module {info.name}")

@@ -8,11 +8,13 @@ import json
 from pathlib import Path
 
 from lsn.commands import UsageError, add_runtime_options, apply_runtime_options
-from lsn.commands.infer import add_model_options, check_model_options, load_model_from_args
+from lsn.commands.model_options import (add_model_options, check_model_options,
+                                        load_model_from_args)
 
 NAME = "eval"
 HELP = "evaluate a model on a dataset with ground truth: the paper's metric table (and JSON)"
 EXAMPLE = """lsn eval kitti2015 data/kitti2015 --checkpoint runs/a/last.pt --json k15.json
+lsn eval kitti2015 data/kitti2015 --classical none      # the network alone (lsn.predict)
 lsn eval kitti141 data/kitti_raw --arg stereo_root=data/kitti2015 --arg pairs=kitti141.txt
 lsn eval middlebury data/middlebury2014 --arg split=trainingQ --max-frames 5 --scale 0.5
 lsn eval folder my_rig/ --arg focal=721.5 --arg baseline=0.54   # needs gt_left/*.png
@@ -95,11 +97,14 @@ def run(args: argparse.Namespace) -> int:
     net = load_model_from_args(args, device)
     results = evaluate_model(net, dataset, max_frames=args.max_frames, bf16=args.bf16,
                              clean_lidar=args.clean_lidar, scale=args.scale,
+                             classical=None if args.classical == "none" else args.classical,
                              progress=not args.no_progress)
     results["dataset"] = {"name": args.dataset, "args": dataset_args}
     results["checkpoint"] = args.checkpoint or "default"
+    scored = ("the network alone (lsn.predict)" if args.classical == "none" else
+              f"lsn.fuse, merged with {args.classical}")
     print(format_table(results, title=f"{args.dataset} ({results['frames']} frames, "
-                       f"{results['seconds']:.1f} s)"))
+                       f"{results['seconds']:.1f} s): {scored}"))
     if args.json is not None:
         atomic_write_bytes(args.json, (json.dumps(results, indent=2) + "\n").encode())
         print(f"wrote {args.json}")

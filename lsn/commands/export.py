@@ -14,7 +14,7 @@ import argparse
 from pathlib import Path
 
 from lsn.commands import UsageError, add_runtime_options, apply_runtime_options
-from lsn.commands.infer import load_model_from_args
+from lsn.commands.model_options import checkpoint_weights, load_model_from_args
 from lsn.errors import InputError
 
 NAME = "export"
@@ -79,7 +79,7 @@ def _format(args: argparse.Namespace) -> str:
 
 
 def _default_out(args: argparse.Namespace, fmt: str, size: tuple[int, int]) -> Path:
-    if args.checkpoint != "default" and args.checkpoint.lower() != "none" and args.model is None:
+    if isinstance(checkpoint_weights(args.checkpoint, "CHECKPOINT"), str) and args.model is None:
         stem = Path(args.checkpoint).stem
     else:
         stem = Path(args.model).stem if args.model is not None else "lidarstereonet-lite"
@@ -103,10 +103,7 @@ def run(args: argparse.Namespace) -> int:
                          check_max_disparity(args.max_disparity, "--max-disparity"))
     except InputError as error:
         raise UsageError(str(error)) from None
-    if args.checkpoint != "default" and args.checkpoint.lower() != "none" and not Path(
-            args.checkpoint).is_file():
-        raise UsageError(f"CHECKPOINT: file {args.checkpoint!r} does not exist (or give "
-                         "'default' for the shipped weights)")
+    checkpoint_weights(args.checkpoint, "CHECKPOINT")  # a missing file, before any work
     out = Path(args.out) if args.out is not None else _default_out(args, fmt, size)
     device = apply_runtime_options(args)
     net = load_model_from_args(args, device)

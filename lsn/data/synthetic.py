@@ -39,7 +39,7 @@ from lsn.data.kitti_constants import KITTI_BASELINE, KITTI_FOCAL, KITTI_LINES
 from lsn.data.noise import lidar_maps, lidar_noise_spec, simulate_lidar
 from lsn.data.sample import Sample, StereoDataset
 from lsn.data.textures import PHOTOGRAPHS, texture_bank
-from lsn.errors import InputError
+from lsn.errors import InputError, size_text
 from lsn.registries import DATASETS
 
 
@@ -621,5 +621,5 @@ class SyntheticScenes(StereoDataset):
         }
 
     def __repr__(self) -> str:
-        return (f"SyntheticScenes({self.length} frames, {self.size[0]}x{self.size[1]}, "
+        return (f"SyntheticScenes({self.length} frames, {size_text(*self.size)}, "
                 f"max_disparity={self.max_disparity:g}, seed={self.seed})")

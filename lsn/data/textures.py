@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from lsn.errors import InputError
+from lsn.errors import InputError, size_text
 
 PHOTOGRAPHS = ("astronaut", "brick", "camera", "chelsea", "coffee", "coins", "grass", "gravel",
                "hubble_deep_field", "immunohistochemistry", "moon", "rocket")
@@ -105,7 +105,7 @@ class TextureBank:
         for name in names:
             image = load_photograph(name)
             if min(image.shape[:2]) < 2 ** LEVELS:
-                raise InputError(f"photographs: {name!r} is {image.shape[1]}x{image.shape[0]}, "
+                raise InputError(f"photographs: {name!r} is {size_text(*image.shape[:2])}, "
                                  f"smaller than the {2 ** LEVELS} px its {LEVELS} levels need")
             row_offsets, row_sizes = [], []
             for _ in range(LEVELS):

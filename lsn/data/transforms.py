@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lsn.errors import InputError, InputKeyError, InputTypeError
+from lsn.errors import InputError, InputKeyError, InputTypeError, size_text
 from lsn.classical import both_views, num_disparities
 from lsn.data.cache import ArrayCache, digest
 from lsn.data.calibration import Calibration
@@ -87,8 +87,8 @@ def crop(sample: Sample, top: int, left: int, size: tuple[int, int]) -> Sample:
     h, w = (int(s) for s in size)
     if not (0 <= top and top + h <= height and 0 <= left and left + w <= width and h > 0
             and w > 0):
-        raise InputError(f"crop: window {h}x{w} at (top={top}, left={left}) does not fit the "
-                         f"{height}x{width} frame {sample.get('name')!r}")
+        raise InputError(f"crop: window {size_text(h, w)} at (top={top}, left={left}) does not "
+                         f"fit the {size_text(height, width)} frame {sample.get('name')!r}")
     out = {}
     for key, value in sample.items():
         if isinstance(value, Tensor) and value.dim() >= 2 and tuple(value.shape[-2:]) == (
@@ -123,8 +123,8 @@ class RandomCrop:
         height, width = _size(sample)
         h, w = self.size
         if height < h or width < w:
-            raise InputError(f"RandomCrop: frame {sample.get('name')!r} is {height}x{width}, "
-                             f"smaller than the crop {h}x{w}")
+            raise InputError(f"RandomCrop: frame {sample.get('name')!r} is "
+                             f"{size_text(height, width)}, smaller than the crop {size_text(h, w)}")
         generator = generator_for(self.generator)
         top = int(torch.randint(height - h + 1, (1,), generator=generator))
         left = int(torch.randint(width - w + 1, (1,), generator=generator))

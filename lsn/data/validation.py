@@ -43,7 +43,7 @@ from lsn.data.kitti_constants import KITTI_LINES
 from lsn.data.middlebury_classic import MiddleburyClassic
 from lsn.data.noise import simulate_lidar_map
 from lsn.data.sample import SAMPLE_DATA_ENV, StereoDataset, sample_data_dir
-from lsn.errors import InputError
+from lsn.errors import InputError, size_text
 from lsn.io import read_image, read_points, to_uint8
 
 GROUND_TRUTH_SCENES = (
@@ -221,5 +221,5 @@ def describe(scene: ValidationScene) -> str:
              if scene.lidar_wrong is not None and points.any() else "")
     known = scene.gt > 0
     top = float(scene.gt.max()) if known.any() else 0.0
-    return (f"{scene.name}: {width}x{height}, Lidar {points.mean():.2%} of pixels{wrong}, "
+    return (f"{scene.name}: {size_text(height, width)}, Lidar {points.mean():.2%} of pixels{wrong}, "
             f"gt {known.mean():.1%} of pixels, max {top:.1f} px")

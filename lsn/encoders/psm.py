@@ -38,7 +38,7 @@ import torch.nn.functional as F
 from pydantic import Field, PositiveInt, field_validator
 from torch import Tensor, nn
 
-from lsn.errors import InputError
+from lsn.errors import InputError, size_text
 from lsn.init import init_psmnet_
 from lsn.registries import ENCODERS
 from lsn.spec import Spec
@@ -113,7 +113,7 @@ class PoolBranch(nn.Sequential):
         pooled = self[0](x)
         if self.training and pooled.shape[0] * pooled.shape[-2] * pooled.shape[-1] == 1:
             raise InputError(
-                f"psm: a pooling window of {self[0].size} on a {x.shape[-2]}x{x.shape[-1]} "
+                f"psm: a pooling window of {self[0].size} on a {size_text(*x.shape[-2:])} "
                 "feature map leaves one value per channel, which batch norm cannot "
                 "normalise in training; use a batch of 2 or more, larger images or smaller "
                 "pool_sizes")

@@ -21,7 +21,7 @@ class RobustOnlySpec(Spec):
     type: Literal["robust_only"] = "robust_only"
 
 
-def robust_only(
+def robust_only_filter(
     verify_left: Tensor | None,
     lidar_left: Tensor,
     verify_right: Tensor | None = None,
@@ -42,4 +42,4 @@ class RobustOnly(nn.Module):
     def forward(self, verify_left: Tensor | None, lidar_left: Tensor,
                 verify_right: Tensor | None = None,
                 lidar_right: Tensor | None = None) -> FilterOutput:
-        return robust_only(verify_left, lidar_left, verify_right, lidar_right)
+        return robust_only_filter(verify_left, lidar_left, verify_right, lidar_right)

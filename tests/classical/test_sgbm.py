@@ -8,12 +8,12 @@ import time
 import numpy as np
 import pytest
 from scipy import ndimage
+from skimage import data as skimage_data
 
 import lsn
 from lsn.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
 from lsn.classical import SGBM, ClassicalDisparity, SGBMSpec, both_views, sgbm_pair
 from lsn.classical.sgbm import sgbm
-from lsn.data.sample import sample_data_dir
 from lsn.registries import CLASSICAL
 from lsn.spec import SpecError
 
@@ -254,9 +254,8 @@ def test_sgbm_lidar_fill_takes_the_nearest_point_where_sgbm_is_invalid():
 
 
 # -- Middlebury ------------------------------------------------------------------------------
-@pytest.mark.skipif(sample_data_dir() is None, reason="no shared sample data")
 def test_middlebury_motorcycle():
-    skimage_data = pytest.importorskip("skimage.data")
+    """Middlebury 2014's Motorcycle as scikit-image ships it (a required dependency)."""
     left, right, truth = skimage_data.stereo_motorcycle()
     start = time.perf_counter()
     out = sgbm(left, right, max_disparity=64)

@@ -13,9 +13,9 @@ import torch
 from lsn.build import model_spec
 from lsn.checkpoint import save_checkpoint
 from lsn.cli import main
-from lsn.data import sample_data_dir
 from lsn.io import write_image
 from lsn.model import LidarStereoNet
+from shared_data import require_shared_data
 
 # A network small enough for a test on 2 CPU cores (see lsn/model_presets.py for the real one).
 TINY = {
@@ -57,11 +57,9 @@ def model_args(tiny) -> list[str]:
 
 @pytest.fixture(scope="session")
 def shared() -> Path:
-    root = sample_data_dir()
-    if root is None:
-        pytest.skip("no shared sample data (set LSN_SHARED_DATA to the folder holding "
-                    "kitti_object/, kitti_raw/, kitti2015/)")
-    return root
+    """The shared data folder with the KITTI frames (skip without it; fail under
+    ``LSN_REQUIRE_DATA``)."""
+    return require_shared_data("kitti_object", "kitti_raw", "kitti2015")
 
 
 @pytest.fixture

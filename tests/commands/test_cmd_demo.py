@@ -104,7 +104,7 @@ def test_fusion_beats_every_other_dense_row_on_bad3(bad3):
 
 
 def test_fast_and_default_demo_options(run_lsn, monkeypatch, tmp_path):
-    """``--fast`` is the quick run its help promises (half size, 2 steps at scale 1); without
+    """``--fast`` is the quick run its help promises (half size, 2 steps adapting at scale 1); without
     it the demo runs the full pair with the defaults of lsn.fuse. (run_demo is replaced:
     only the options are checked here.)"""
     import lsn.demo
@@ -123,13 +123,13 @@ def test_fast_and_default_demo_options(run_lsn, monkeypatch, tmp_path):
         with pytest.raises(Stop):
             run_lsn("demo", *argv, "--out", tmp_path, "--no-progress")
     fast, default = seen
-    assert (fast["size"], fast["steps"], fast["scale"]) == (0.5, 2, 1.0)
-    assert (default["size"], default["steps"], default["scale"]) == (
-        1.0, lsn.demo.ADAPT_STEPS, lsn.demo.SCALE)
+    assert (fast["size"], fast["steps"], fast["adapt_scale"]) == (0.5, 2, 1.0)
+    assert (default["size"], default["steps"], default["adapt_scale"]) == (
+        1.0, lsn.demo.ADAPT_STEPS, lsn.demo.ADAPT_SCALE)
 
 
 def test_demo_bad_options_exit_2(run_lsn, tmp_path):
     code, _, stderr = run_lsn("demo", "--steps", "-1", "--out", str(tmp_path))
     assert code == 2 and "--steps" in stderr and len(stderr.strip().splitlines()) == 1
-    code, _, stderr = run_lsn("demo", "--scale", "2", "--out", str(tmp_path))
-    assert code == 2 and "--scale" in stderr
+    code, _, stderr = run_lsn("demo", "--adapt-scale", "2", "--out", str(tmp_path))
+    assert code == 2 and "--adapt-scale" in stderr

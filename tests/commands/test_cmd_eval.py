@@ -6,6 +6,8 @@ import math
 import numpy as np
 import pytest
 import torch
+
+import lsn
 from conftest import SCALE, assert_one_line_error, tiny_net
 
 from lsn.evaluation import METRIC_LABELS, evaluate_model, format_table
@@ -71,6 +73,45 @@ def test_evaluate_model_pools_and_averages():
     assert "lidar all pooled" in table and "KITTI bad-3" in table
     only = evaluate_model(tiny_net(), _Frames(), max_frames=1)
     assert only["frames"] == 1
+
+
+def test_evaluate_model_scores_lsn_fuse_with_a_classical_matcher():
+    """classical=None scores lsn.predict, a matcher lsn.fuse: each frame's metrics are those
+    of that door's disparity on the frame."""
+    from lsn.metrics import evaluate
+
+    net, frames = tiny_net(), _Frames()
+    for classical in (None, "sgbm"):
+        results = evaluate_model(net, frames, classical=classical, max_frames=1)
+        assert results["options"]["classical"] == classical
+        item = frames[0]
+        if classical is None:
+            pred = lsn.predict(net, item["left"], item["right"], item["lidar_left"],
+                               item["lidar_right"])
+        else:
+            pred = torch.from_numpy(lsn.fuse(item["left"], item["right"], item["lidar_left"],
+                                             item["lidar_right"], model=net, classical="sgbm",
+                                             progress=False))[None, None]
+        expected = evaluate(pred, item["gt_left"][None], focal=700.0, baseline=0.5)
+        got = results["per_image"][0]["metrics"]
+        for metric, value in expected.items():  # (the depth metrics are None here: > 80 m)
+            if math.isfinite(float(value)):
+                assert got[metric] == pytest.approx(float(value), rel=1e-5, abs=1e-7), metric
+
+
+def test_eval_says_what_it_scored(run_lsn, model_args, small_pair, tmp_path):
+    root = tmp_path / "rig"
+    for side, path in zip(("left", "right"), small_pair):
+        (root / side).mkdir(parents=True)
+        (root / side / "a.png").write_bytes(path.read_bytes())
+    write_disparity_png(root / "gt_left" / "a.png", np.full((48, 64), 4.0, np.float32))
+    base = ("eval", "folder", root, "--arg", "focal=700", "--arg", "baseline=0.5",
+            "--no-progress", *model_args)
+    code, fused, err = run_lsn(*base)
+    assert code == 0, err and "lsn.fuse, merged with census-sgm" in fused
+    code, alone, err = run_lsn(*base, "--classical", "none")
+    assert code == 0, err
+    assert "the network alone (lsn.predict)" in alone
 
 
 def test_evaluate_model_without_ground_truth_is_an_error():

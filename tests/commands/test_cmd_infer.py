@@ -31,8 +31,18 @@ def test_infer_kitti_frame_with_velodyne_and_calibration(shared, run_lsn, model_
     assert (raw > 0).mean() > 0.98
     depth = check_png(tmp_path / "depth" / "000001.png", shape)
     assert (depth > 0).any()
+    from lsn.viz import BAR_HEIGHT, TITLE_HEIGHT
+
     color = read_raw_image(tmp_path / "color" / "000001.png")
-    assert color.dtype == np.uint8 and color.shape == (*shape, 3)
+    # the map under a title, over a colour bar; the map is the disparity's colours
+    assert color.dtype == np.uint8 and color.shape == (TITLE_HEIGHT + shape[0] + BAR_HEIGHT,
+                                                       shape[1], 3)
+    from lsn.io import read_disparity_png
+    from lsn.viz import colorize_disparity
+
+    d = read_disparity_png(tmp_path / "disparity" / "000001.png")
+    body = color[TITLE_HEIGHT:TITLE_HEIGHT + shape[0]]
+    assert np.abs(body.astype(int) - colorize_disparity(d, d.max()).astype(int)).max() <= 8
     points = int(out.split(" Lidar points")[0].rsplit(" ", 1)[1])
     assert 15000 < points < 25000           # the README's ~18-19k points in the image
 
@@ -83,8 +93,8 @@ def test_infer_folder(run_lsn, model_args, small_pair, tmp_path):
     write_disparity_png(root / "lidar_left" / "a.png", lidar)
     code, out, err = run_lsn("infer", "--folder", root, "--out", tmp_path / "out", *model_args)
     assert code == 0, err
-    assert f"[1/2] a: 64x48, {int((lidar > 0).sum())} Lidar points" in out
-    assert "[2/2] b: 64x48, 0 Lidar points" in out  # no lidar_left/b.png: stereo only
+    assert f"[1/2] a: 48 x 64 (H x W), {int((lidar > 0).sum())} Lidar points" in out
+    assert "[2/2] b: 48 x 64 (H x W), 0 Lidar points" in out  # no lidar_left/b.png: stereo only
     for name in ("a", "b"):
         check_png(tmp_path / "out" / "disparity" / f"{name}.png", (48, 64))
 
@@ -127,7 +137,7 @@ def test_size_mismatch(run_lsn, model_args, small_pair, tmp_path):
     left, _ = small_pair
     write_image(tmp_path / "small.png", np.zeros((40, 64, 3), np.uint8))
     assert_one_line_error(run_lsn("infer", left, tmp_path / "small.png", *model_args),
-                          "RIGHT", "expected the size of the left image (48 x 64", "40 x 64")
+                          "RIGHT", "expected the size of the left image 48 x 64 (H x W)", "40 x 64")
     write_disparity_png(tmp_path / "lidar.png", np.zeros((48, 60), np.float32))
     assert_one_line_error(run_lsn("infer", left, small_pair[1], "--lidar",
                                   tmp_path / "lidar.png", *model_args),
@@ -208,7 +218,10 @@ def test_confidence_png_and_min_confidence(run_lsn, model_args, small_pair, tmp_
     assert np.array_equal(confidence_of(tmp_path / "none"), conf)   # written whole
     disparity = read_raw_image(tmp_path / "none" / "disparity" / "left.png")
     depth = read_raw_image(tmp_path / "none" / "depth" / "left.png")
+    from lsn.viz import TITLE_HEIGHT
+
     color = read_raw_image(tmp_path / "none" / "color" / "left.png")
+    color = color[TITLE_HEIGHT:TITLE_HEIGHT + conf.shape[0]]   # the map, under its title
     below = conf < 65535                               # confidence under 1
     assert (disparity[below] == 0).all() and (depth[below] == 0).all()
     assert (color[below] == 0).all()                   # black in the preview

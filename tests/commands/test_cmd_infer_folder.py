@@ -35,14 +35,14 @@ def test_a_second_run_skips_the_frames_that_are_done(run_lsn, model_args, small_
     out = tmp_path / "out"
     code, first, err = run_lsn("infer", "--folder", root, "--out", out, *model_args)
     assert code == 0, err
-    assert "[3/3] c: 64x48" in first and "frames/s" in first
+    assert "[3/3] c: 48 x 64 (H x W)" in first and "frames/s" in first
     before = outputs(out)
     assert len(before) == 3 * len(KINDS)
     (out / "color" / "b.png").unlink()  # b is incomplete now
     code, second, err = run_lsn("infer", "--folder", root, "--out", out, *model_args)
     assert code == 0, err
     assert "2 of 3 frames already have all their outputs" in second
-    assert "[1/1] b: 64x48" in second and " a: " not in second
+    assert "[1/1] b: 48 x 64 (H x W)" in second and " a: " not in second
     assert outputs(out) == before
     code, third, _ = run_lsn("infer", "--folder", root, "--out", out, "--overwrite", *model_args)
     assert code == 0 and "[3/3] c" in third
@@ -55,7 +55,7 @@ def test_an_unreadable_frame_is_reported_and_skipped(run_lsn, model_args, small_
     out = tmp_path / "out"
     code, text, err = run_lsn("infer", "--folder", root, "--out", out, *model_args)
     assert code == 1
-    assert "[2/3] b: 64x48" in text
+    assert "[2/3] b: 48 x 64 (H x W)" in text
     lines = err.strip().splitlines()
     assert lines[0].startswith("lsn infer: skipped: frame 'a': right: cannot read")
     assert lines[1].startswith("lsn infer: skipped: frame 'c': left: cannot read")

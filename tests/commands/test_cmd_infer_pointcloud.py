@@ -4,9 +4,8 @@ calibration is the written disparity PNG, and its depths agree with the Lidar.""
 import numpy as np
 import pytest
 import torch
-from shared_data import needs_shared_data
+from shared_data import DATA, needs_shared_data
 
-from lsn.data import sample_data_dir
 from lsn.data.calibration import read_calibration
 from lsn.data.geometry import project_to_depth
 from lsn.io import read_disparity_png, read_image, read_points, read_raw_image, to_uint8
@@ -18,7 +17,7 @@ MAX_DEPTH = 80.0
 @pytest.mark.slow
 @needs_shared_data("kitti_object/training")
 def test_pointcloud_round_trip_on_a_kitti_frame(run_lsn, tmp_path):
-    base = sample_data_dir() / "kitti_object" / "training"
+    base = DATA / "kitti_object" / "training"
     left, right = base / "image_2" / "000000.png", base / "image_3" / "000000.png"
     scan, calib = base / "velodyne" / "000000.bin", base / "calib" / "000000.txt"
     code, out, err = run_lsn("infer", left, right, "--lidar", scan, "--calib", calib,

@@ -9,15 +9,13 @@ import lsn.data
 from lsn.data.eth3d import ETH3D
 from lsn.data.kitti import Kitti2012
 from lsn.data.middlebury_classic import MiddleburyClassic
-from lsn.data.sample import sample_data_dir
 from lsn.io import write_disparity_png, write_image, write_pfm
 from lsn.registries import DATASETS
 from lsn.run_spec import make_dataset
 from lsn.warp import warp
+from shared_data import DATA, needs_shared_data
 
-DATA = sample_data_dir()
-needs_data = pytest.mark.skipif(DATA is None, reason="real sample data not found: set "
-                                "LSN_SHARED_DATA or place it at <repo>/../shared/data")
+needs_data = needs_shared_data()
 H, W = 12, 30
 
 

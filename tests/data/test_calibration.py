@@ -7,12 +7,10 @@ from lsn.data.calibration import (Calibration, parse_calibration_text, pinhole_c
                                   read_kitti_odometry_calibration, read_kitti_raw_calibration,
                                   write_calibration)
 from lsn.data.geometry import lidar_disparity_maps
-from lsn.data.sample import sample_data_dir
 from lsn.io import read_points
+from shared_data import DATA, needs_shared_data
 
-DATA = sample_data_dir()
-needs_data = pytest.mark.skipif(DATA is None, reason="real sample data not found: set "
-                                "LSN_SHARED_DATA or place it at <repo>/../shared/data")
+needs_data = needs_shared_data()
 
 P0 = [[718.856, 0, 607.1928, 0], [0, 718.856, 185.2157, 0], [0, 0, 1, 0]]
 P1 = [[718.856, 0, 607.1928, -386.1448], [0, 718.856, 185.2157, 0], [0, 0, 1, 0]]

@@ -9,13 +9,12 @@ from lsn.data.calibration import Calibration, write_calibration
 from lsn.data.folder import StereoFolder, find_frames
 from lsn.data.geometry import depth_to_disparity, forward_warp_disparity, lidar_disparity_maps
 from lsn.data.middlebury import Middlebury, read_middlebury_calibration
-from lsn.data.sample import StereoDataset, check_sample, collate, make_sample, sample_data_dir
+from lsn.data.sample import StereoDataset, check_sample, collate, make_sample
 from lsn.data.synthia import Synthia
 from lsn.io import read_disparity_png, read_pfm, write_disparity_png, write_image, write_points
+from shared_data import DATA, needs_shared_data
 
-DATA = sample_data_dir()
-needs_data = pytest.mark.skipif(DATA is None, reason="real sample data not found: set "
-                                "LSN_SHARED_DATA or place it at <repo>/../shared/data")
+needs_data = needs_shared_data()
 H, W = 16, 40
 
 

@@ -3,18 +3,17 @@ import math
 import numpy as np
 import pytest
 import torch
+from kornia.geometry.depth import depth_from_disparity
 
 from lsn.data.calibration import Calibration
 from lsn.data.geometry import (depth_to_disparity, disparity_to_depth, disparity_to_points,
                                forward_warp_disparity, lidar_disparity_maps, lidar_to_disparity,
                                project_points, project_to_depth, reduce_lines, scan_lines,
                                splat, splat_index, zbuffer)
-from lsn.data.sample import sample_data_dir
 from lsn.io import read_points
+from shared_data import DATA, needs_shared_data
 
-DATA = sample_data_dir()
-needs_data = pytest.mark.skipif(DATA is None, reason="real sample data not found: set "
-                                "LSN_SHARED_DATA or place it at <repo>/../shared/data")
+needs_data = needs_shared_data()
 
 # KITTI object calibration of 2011-09-26 (P2, P3, R0_rect, Tr_velo_to_cam).
 P2 = [[721.5377, 0, 609.5593, 44.85728], [0, 721.5377, 172.854, 0.2163791],
@@ -54,10 +53,10 @@ def test_depth_disparity_round_trip_keeps_zeros():
 
 
 def test_depth_from_disparity_matches_kornia():
-    kornia_depth = pytest.importorskip("kornia.geometry.depth").depth_from_disparity
     disparity = sparse_map(density=1.0)[None, None].float()
     ours = disparity_to_depth(disparity, 700.0, 0.5)
-    torch.testing.assert_close(ours, kornia_depth(disparity, 0.5, 700.0), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(ours, depth_from_disparity(disparity, 0.5, 700.0), rtol=1e-5,
+                               atol=1e-6)
 
 
 def test_doffs_shifts_disparity():

@@ -10,13 +10,11 @@ from lsn.data.calibration import Calibration, read_kitti_raw_calibration
 from lsn.data.geometry import depth_to_disparity, forward_warp_disparity, lidar_disparity_maps
 from lsn.data.kitti import (Kitti141, Kitti2015, KittiDepthCompletion, KittiObject, KittiOdometry,
                             KittiRaw, parse_raw_frame, read_pairs)
-from lsn.data.sample import sample_data_dir
 from lsn.io import (read_depth_png, read_disparity_png, write_depth_png, write_disparity_png,
                     write_image, write_points)
+from shared_data import DATA, needs_shared_data
 
-DATA = sample_data_dir()
-needs_data = pytest.mark.skipif(DATA is None, reason="real sample data not found: set "
-                                "LSN_SHARED_DATA or place it at <repo>/../shared/data")
+needs_data = needs_shared_data()
 
 H, W = 16, 40
 P2 = np.array([[20.0, 0, 19.5, 1.2], [0, 20.0, 7.5, 0], [0, 0, 1, 0]])

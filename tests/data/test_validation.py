@@ -6,13 +6,11 @@ import pytest
 import lsn.data.validation as validation
 from lsn.data.kitti import KittiObject
 from lsn.data.noise import lidar_noise_spec
-from lsn.data.sample import sample_data_dir
 from lsn.data.validation import (GROUND_TRUTH_SCENES, describe, scene_names, scene_seed,
                                  validation_scenes)
+from shared_data import DATA, needs_shared_data
 
-DATA = sample_data_dir()
-needs_data = pytest.mark.skipif(DATA is None, reason="real sample data not found: set "
-                                "LSN_SHARED_DATA or place it at <repo>/../shared/data")
+needs_data = needs_shared_data()
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +29,7 @@ def test_default_protocol_has_22_scenes_at_native_size(scenes):
         assert scene.lidar_left.shape == (height, width) and scene.gt.dtype == np.float32
         assert scene.focal > 0 and scene.baseline > 0
         assert (scene.gt > 0).any() and float(scene.gt.min()) >= 0
-        assert describe(scene).startswith(f"{scene.name}: {width}x{height}, Lidar ")
+        assert describe(scene).startswith(f"{scene.name}: {height} x {width} (H x W), Lidar ")
     assert scenes["middlebury2003/cones@64"].gt.shape == (375, 450)
     assert scenes["kitti2012/000070_10@16"].gt.shape == (376, 1241)
 

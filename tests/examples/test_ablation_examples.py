@@ -96,13 +96,35 @@ def check_table(text: str, rows: list[Row], metrics=METRICS) -> dict[str, list[s
     return found
 
 
-def check_ordering(line: str, rows: list[Row]) -> None:
+TIE = 1e-3
+"""lsn.ablation.ordering's tolerance: rows closer than this are not told apart."""
+ROUNDING = 1e-4 + 1e-9
+"""How far the difference of two values printed to 4 decimals may be from the true one."""
+
+
+def check_ordering(line: str, rows: list[Row], table: dict[str, list[str]]) -> None:
+    """The verdict follows from the numbers the line prints (and ``table``, the main table,
+    prints the same > 3 px): "held" exactly when our ranking is the paper's and no two rows
+    are within TIE; the note of rows not told apart exactly when two are (values closer to
+    TIE than the rounding can tell count either way)."""
     match = ORDERING.fullmatch(line)
     assert match, line
     paper = sorted(rows, key=lambda r: r.paper["kitti_bad3"])
     assert match.group(1) == " < ".join(r.name for r in paper)
-    assert sorted(part.rsplit(" ", 1)[0] for part in match.group(4).split(", ")) == sorted(
-        r.name for r in rows)
+    ours = [part.rsplit(" ", 1) for part in match.group(4).split(", ")]
+    names = [name for name, _ in ours]
+    assert sorted(names) == sorted(r.name for r in rows)
+    bad3 = METRICS.index("kitti_bad3")
+    assert all(table[name][bad3] == value for name, value in ours), (line, table)
+    values = [float(value) for _, value in ours]
+    assert values == sorted(values), line  # ours: best first
+    gaps = [b - a for a, b in zip(values, values[1:])]
+    tied = match.group(3) is not None
+    if tied:
+        assert any(gap < TIE + ROUNDING for gap in gaps), line
+    else:
+        assert all(gap > TIE - ROUNDING for gap in gaps), line
+    assert (match.group(2) == "held") == (names == [r.name for r in paper] and not tied), line
 
 
 def check_document(text: str, source: str, scale: str) -> list[str]:
@@ -119,7 +141,7 @@ def check_document(text: str, source: str, scale: str) -> list[str]:
 def test_feedback_loop(example, capsys, tmp_path, runs):
     module, text = smoke(example, capsys, tmp_path, "feedback_loop", "--out", str(runs))
     lines = check_document(text, "Table 4", "CPU")
-    check_table(text, module.ROWS)
+    found = check_table(text, module.ROWS)
     assert module.ROWS[0].paper["kitti_bad3"] == 0.0310
     assert "the filter acts from step 0" in text
     assert "Type 1 trains without a Verify pass; its row is a test-time Verify pass" in text
@@ -130,7 +152,7 @@ def test_feedback_loop(example, capsys, tmp_path, runs):
         assert int(points) > int(wrong) > 0 and 0 <= int(removed) <= int(points)
         assert all(r == "-" or 0 <= float(r) <= 1 for r in ratios)
     assert len({cells[0] for cells in cleaning.values()}) == 1  # the same input points
-    check_ordering(lines[-1], module.ROWS)
+    check_ordering(lines[-1], module.ROWS, found)
 
 
 @needs_data
@@ -141,13 +163,13 @@ def test_losses(example, capsys, tmp_path, runs):
     rows, same = module.rows_for(scale)
     assert [r.name for r in rows] == ["L_l", "L_w + L_s", "L_w + L_s + L_l",
                                       "L_w + L_s + L_l + L_p"]
-    check_table(text, rows)
+    found = check_table(text, rows)
     # the all-four row is the full model's run (the lite preset's loss is the paper's)
     assert "the same run as the Full model of feedback_loop.py" in same and same in text
     options = TrainOptions(**scale.train)
     assert row_key(row_spec(rows[-1], scale), scale, options) == row_key(
         row_spec(Row("Full model"), scale), scale, options)
-    check_ordering(lines[-1], rows)
+    check_ordering(lines[-1], rows, found)
 
 
 @needs_data
@@ -156,7 +178,7 @@ def test_fusion_strategies(example, capsys, tmp_path, runs):
     lines = check_document(text, "Table 6", "CPU")
     scale = module.scale_from(module.parse("fusion_strategies", "", ["--smoke"]))
     rows = module.rows_for(scale)
-    check_table(text, rows)
+    found = check_table(text, rows)
     no_fusion, early, ours = (row_spec(r, scale) for r in rows)
     assert rows[0].lidar_lines == 0 and rows[1].lidar_lines is None
     assert no_fusion.lidar_encoder.type == "none" and no_fusion.fusion == "late"
@@ -165,7 +187,7 @@ def test_fusion_strategies(example, capsys, tmp_path, runs):
     assert ours.matching.guidance == "hint_plane"  # the lite preset's, turned off above
     assert "which the No Fusion and Early fusion rows turn off" in text
     assert re.search(r"Our method 100% of its parameters", text)
-    check_ordering(lines[-1], rows)
+    check_ordering(lines[-1], rows, found)
 
 
 @needs_data
@@ -182,8 +204,8 @@ def test_plane_fitting(example, capsys, tmp_path, runs):
     assert "Stereo SLIC, 3.97%, has no counterpart here: we have SLIC only" in text
     first, second = lines[-1].split(" 1000 segments: ")
     assert first.startswith("300 segments: ")
-    check_ordering(first.removeprefix("300 segments: "), groups[0])
-    check_ordering(second, groups[1])
+    check_ordering(first.removeprefix("300 segments: "), groups[0], found)
+    check_ordering(second, groups[1], found)
     # the second count trains on its own data; the first's soft row is the full model
     scale = module.scale_from(module.parse("plane_fitting", "", ["--smoke"]))
     options = TrainOptions(**scale.train)
@@ -216,7 +238,7 @@ def test_feedback_loop_at_paper_scale(example, capsys, tmp_path, kitti):
     module, text = smoke(example, capsys, tmp_path, "feedback_loop", "--scale", "paper",
                          "--root", str(kitti), "--out", str(tmp_path / "runs"))
     lines = check_document(text, "Table 4", "Paper")
-    check_table(text, module.ROWS)
+    found = check_table(text, module.ROWS)
     assert "smoke test of the paper's setting (lidarstereonet from" in text
     assert "with lidarstereonet-lite on crops of 128x256" in text
     assert f"1 epochs of {smoke_steps()} KITTI odometry frames" in text
@@ -224,5 +246,5 @@ def test_feedback_loop_at_paper_scale(example, capsys, tmp_path, kitti):
     assert ("Precision and recall of the removed points: not measured at paper scale (KITTI "
             "has no labels of wrong Lidar points") in text
     assert "| Lidar points |" not in text
-    check_ordering(lines[-1], module.ROWS)
+    check_ordering(lines[-1], module.ROWS, found)
     assert len(list((tmp_path / "runs").glob("*/last.pt"))) == 3

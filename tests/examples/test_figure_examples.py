@@ -5,9 +5,9 @@ stdout equal to the table file."""
 from __future__ import annotations
 
 import importlib.util
+import re
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from lsn.ablation import LABELS, METRICS
@@ -33,6 +33,32 @@ def run(name: str, table: Path, capsys, *options: str) -> list[str]:
     return text.splitlines()
 
 
+ROUNDING = 1e-4 + 1e-9
+"""How far the difference of two values printed to 4 decimals may be from the true one."""
+FLAT = 0.005
+"""examples/input_sparsity.py: bad-3 within this from 8 to 64 lines is "equally good"."""
+TREND = re.compile(r"The paper's trend \(8 to 64 lines equally good\) (held|did not hold) at "
+                   r"this scale \(bad-3 from (\d\.\d{4}) to (\d\.\d{4})\); the Lidar "
+                   r"(helps|does not help) \(64 lines (\d\.\d{4}), 0 lines (\d\.\d{4})\)\.")
+
+
+def check_trend(line: str, bad3: dict[int, str]) -> None:
+    """The verdicts follow from the numbers the line prints, which are the table's > 3 px
+    (``bad3``: lines -> cell): "held" exactly when the 8 and 64 lines rows are within FLAT,
+    "helps" exactly when 64 lines is below 0 (differences closer than the rounding can tell
+    count either way)."""
+    match = TREND.fullmatch(line)
+    assert match, line
+    held, low, high, helps, dense, none = match.groups()
+    assert [low, high] == sorted([bad3[8], bad3[64]], key=float), (line, bad3)
+    assert [dense, none] == [bad3[64], bad3[0]], (line, bad3)
+    spread = float(high) - float(low)
+    if abs(spread - FLAT) > ROUNDING:
+        assert (held == "held") == (spread <= FLAT), line
+    if abs(float(none) - float(dense)) > ROUNDING:
+        assert (helps == "helps") == (float(dense) < float(none)), line
+
+
 def test_input_sparsity(tmp_path, capsys):
     table, plot = tmp_path / "sparsity.md", tmp_path / "sparsity.png"
     lines = run("input_sparsity", table, capsys, "--out", str(tmp_path / "runs"), "--plot",
@@ -40,10 +66,13 @@ def test_input_sparsity(tmp_path, capsys):
     header = "| Lidar lines | " + " | ".join(LABELS[m] for m in METRICS) + " |"
     rows = lines[lines.index(header) + 2:lines.index(header) + 5]
     assert [r.split(" | ")[0] for r in rows] == ["| 0", "| 8", "| 64"]
+    bad3 = {}
     for row in rows:
-        values = [float(v) for v in row.strip("| ").split(" | ")[1:]]
+        cells = row.strip("| ").split(" | ")
+        values = [float(v) for v in cells[1:]]
         assert len(values) == len(METRICS) and all(0 <= v <= 1 for v in values)
-    assert lines[-1].startswith("The paper's trend (8 to 64 lines equally good) ")
+        bad3[int(cells[0])] = cells[1 + METRICS.index("kitti_bad3")]
+    check_trend(lines[-1], bad3)
     picture = read_image(plot)
     assert picture.shape == (420, 720, 3) and picture.std() > 0.05  # a drawing, not blank
 
@@ -63,6 +92,10 @@ def test_cleaned_lidar(tmp_path, capsys):
         assert panel.ndim == 3 and panel.shape[1] > 2 * 1242  # two KITTI-wide tiles
     assert len({kept + removed for kept, removed in counts}) == 1  # every point is one or other
     assert "17781 Lidar points" in text  # the real scan of the frame, in full
-    assert lines[-1].startswith("The paper's trend (more erroneous points removed as "
-                                "training goes on) ")
-    assert np.isfinite([c for pair in counts for c in pair]).all()
+    assert all(kept + removed == 17781 and kept > 0 for kept, removed in counts), counts
+    (_, first), (_, second) = counts
+    # the verdict follows from the table's two counts: held when no fewer were removed later
+    assert lines[-1] == (
+        f"The paper's trend (more erroneous points removed as training goes on) "
+        f"{'held' if second >= first else 'did not hold'} at this scale: {first} removed at "
+        f"step 1, {second} at step 2."), lines[-1]

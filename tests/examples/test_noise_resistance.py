@@ -19,13 +19,57 @@ needs_data = needs_shared_data("middlebury2001")
 
 pytestmark = pytest.mark.slow
 
-SPAN = r"{} \d\.\d{{4}} -> \d\.\d{{4}} \([+-]\d\.\d{{4}}\)"
+NETWORK, FUSE, BASELINES = "lsn network", "lsn.fuse", ("SINet", "S2D", "nearest fill")
+SPANS = {name: f"row{i}" for i, name in enumerate((NETWORK, *BASELINES, FUSE))}
+"""Each row of the ordering line -> the prefix of its groups in ORDERING."""
+
+
+def span(row: str) -> str:
+    """``ROW low -> high (+rise)``, with the groups ``<key>_low``, ``_high``, ``_rise``."""
+    key, number = SPANS[row], r"\d\.\d{4}"
+    return (rf"{re.escape(row)} (?P<{key}_low>{number}) -> (?P<{key}_high>{number}) "
+            rf"\((?P<{key}_rise>[+-]{number})\)")
+
+
 ORDERING = re.compile(
     r"The paper's ordering \(lsn's > 3 px rises less from the lowest to the highest noise level "
-    r"than each depth-completion baseline's: SINet, S2D, nearest fill\) (held|did not hold "
-    r"\([A-Za-z0-9, ]+ rose no more than lsn\)) at this scale \(> 3 px, lowest -> highest level: "
-    + ", ".join(SPAN.format(row) for row in ("lsn network", "SINet", "S2D", "nearest fill"))
-    + "; " + SPAN.format(r"lsn\.fuse") + r", (also|not) below every baseline's rise\)\.")
+    r"than each depth-completion baseline's: SINet, S2D, nearest fill\) (?P<verdict>held|did "
+    r"not hold \((?P<failing>[A-Za-z0-9, ]+) rose no more than lsn\)) at this scale \(> 3 px, "
+    r"lowest -> highest level: " + ", ".join(span(row) for row in (NETWORK, *BASELINES))
+    + "; " + span(FUSE) + r", (?P<fuse>also|not) below every baseline's rise\)\.")
+ROUNDING = 1e-4 + 1e-9
+"""How far the difference of two rises printed to 4 decimals may be from the true one."""
+
+
+def below(a: float, b: float) -> bool | None:
+    """Whether the true rise ``a`` < ``b``, from the printed values; None where the rounding
+    cannot tell."""
+    return None if abs(b - a) <= ROUNDING else a < b
+
+
+def check_ordering(line: str, table: dict[str, list[str]]) -> None:
+    """The verdict follows from the numbers the line prints: each rise is its two values'
+    difference, the two values are the table's > 3 px at the lowest and highest level, the
+    baselines named as failing are those whose rise is not above lsn's (in order), "held"
+    exactly when there are none, and "also" exactly when lsn.fuse's rise is below every
+    baseline's (rises closer than the rounding can tell count either way)."""
+    match = ORDERING.fullmatch(line)
+    assert match, line
+    rise = {}
+    for row, key in SPANS.items():
+        low, high = match[f"{key}_low"], match[f"{key}_high"]
+        assert [low, high] == table[row][2:4], (row, line)  # > 3 px @ lowest, @ highest
+        rise[row] = float(match[f"{key}_rise"])
+        assert abs(rise[row] - (float(high) - float(low))) <= 1.5e-4 + 1e-9, (row, line)
+    failing = [] if match["verdict"] == "held" else match["failing"].split(", ")
+    assert failing == [b for b in BASELINES if b in failing], line  # named in order
+    for b in BASELINES:
+        assert below(rise[NETWORK], rise[b]) in (None, b not in failing), (b, line)
+    fuse_below = [below(rise[FUSE], rise[b]) for b in BASELINES]
+    if match["fuse"] == "also":
+        assert False not in fuse_below, line
+    else:
+        assert not all(fuse_below), line
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +113,7 @@ def test_the_smoke_run_writes_the_table_and_the_figure(example, tmp_path, capsys
     assert "supervised on the synthetic scenes' ground truth (trained here: 2 steps" in text
     assert "its noise figure (Fig. 5) gives no numbers in the text" in text
     assert "middlebury2001/venus" in text and "at 0.25x size" in text
-    assert ORDERING.fullmatch(lines[-1]), lines[-1]
+    check_ordering(lines[-1], by_name)
     picture = read_image(plot)  # floats in [0, 1]
     assert picture.shape == (420, 720, 3)
     assert len(np.unique(picture.reshape(-1, 3), axis=0)) > 10  # lines in several colours

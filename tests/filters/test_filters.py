@@ -5,7 +5,7 @@ import pytest
 import torch
 
 import lsn
-from lsn.filters import FeedbackFilter, feedback_filter, robust_only
+from lsn.filters import FeedbackFilter, feedback_filter, robust_only_filter
 
 
 def brute_force_keep(verify, lidar, px, rel):
@@ -61,7 +61,7 @@ def test_removes_moved_points_keeps_good_ones():
 
 def test_robust_only_keeps_every_point():
     verify, lidar = random_pair()
-    out = robust_only(verify, lidar)
+    out = robust_only_filter(verify, lidar)
     assert torch.equal(out.mask_left, lidar > 0)
     assert torch.equal(out.lidar_left, lidar)
     assert out.removed["left"] == 0 and out.kept["left"] == int((lidar > 0).sum())

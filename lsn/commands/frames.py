@@ -1,0 +1,211 @@
+"""What ``lsn infer`` reads: the frames of a pair or a folder (:class:`Frame`), each read with
+its Lidar and calibration into a :class:`LoadedFrame`, with one-line errors naming the
+argument."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from lsn.commands import UsageError
+from lsn.errors import InputError, size_text
+
+
+@dataclass
+class Frame:
+    """The files of one frame to run."""
+
+    name: str
+    left: Path
+    right: Path
+    lidar: Path | None = None
+    lidar_right: Path | None = None
+    calib: Path | None = None
+
+
+def existing(path: str | Path | None, what: str) -> Path | None:
+    """``path`` as a Path (None stays None); a one-line error naming ``what`` if it does not
+    exist."""
+    if path is None:
+        return None
+    path = Path(path)
+    if not path.exists():
+        raise UsageError(f"{what}: file {str(path)!r} does not exist")
+    return path
+
+
+def folder_frames(root: Path) -> list[Frame]:
+    """The frames of a folder in :class:`lsn.data.StereoFolder`'s layout (Lidar optional),
+    found as the dataset finds them (:func:`lsn.data.folder.find_frames`)."""
+    from lsn.data.folder import find_frames
+
+    if not root.is_dir():
+        raise UsageError(f"--folder: {str(root)!r} is not a folder")
+    if not (root / "left").is_dir() or not (root / "right").is_dir():
+        raise UsageError(f"--folder: expected {str(root)!r} to hold left/ and right/ image "
+                         "folders")
+    frames = [Frame(f.name, f.left, f.right, f.lidar_left or f.points, f.lidar_right,
+                    f.calibration) for f in find_frames(root)]
+    if not frames:
+        raise UsageError(f"--folder: no pairs under {str(root)!r}: expected left/NAME.png and "
+                         "right/NAME.png with the same names")
+    return frames
+
+
+def read_image_arg(path: Path, what: str):
+    """``lsn.io.read_image`` with a one-line error naming the argument."""
+    import warnings
+
+    from lsn.io import read_image
+
+    try:
+        with warnings.catch_warnings():  # imageio's plugin probing warns about its plugins
+            warnings.simplefilter("ignore")
+            return read_image(path)
+    except FileNotFoundError:
+        raise UsageError(f"{what}: file {str(path)!r} does not exist") from None
+    except Exception as error:  # decoders raise many kinds for a damaged file
+        raise UsageError(f"{what}: cannot read {str(path)!r} as an image "
+                         f"({type(error).__name__}: {' '.join(str(error).split())[:200]})"
+                         ) from None
+
+
+def read_calibration_arg(path: Path, what: str, cameras, need_lidar: bool):
+    """The calibration in ``path``; with ``need_lidar`` it must hold a Lidar-to-camera
+    transform (KITTI ``Tr_velo_to_cam`` / ``Tr``, raw ``calib_velo_to_cam.txt``, lsn's
+    ``T_velo_to_cam``)."""
+    from lsn.data.calibration import parse_calibration_text, read_calibration
+
+    try:
+        calibration = read_calibration(path, cameras=cameras)
+        if need_lidar:
+            if path.is_dir():
+                has_velo = (path / "calib_velo_to_cam.txt").is_file()
+            else:
+                keys = parse_calibration_text(path)
+                has_velo = any(k in keys for k in ("T_velo_to_cam", "Tr_velo_to_cam", "Tr")) or (
+                    "P_rect_00" in keys or "R_rect_00" in keys) and (
+                    path.parent / "calib_velo_to_cam.txt").is_file()
+            if not has_velo:
+                raise InputError(f"calibration file {str(path)!r} has no Lidar-to-camera "
+                                 "transform (Tr_velo_to_cam, Tr, T_velo_to_cam or a "
+                                 "calib_velo_to_cam.txt beside it), which projecting a scan "
+                                 "needs")
+    except (OSError, ValueError) as error:
+        raise UsageError(f"{what}: {' '.join(str(error).split())}") from None
+    return calibration
+
+
+@dataclass
+class LoadedFrame:
+    """One frame read for :func:`lsn.fuse`.
+
+    Attributes:
+        left, right: ``H x W x 3`` float32 images in [0, 1].
+        lidar_left, lidar_right: Lidar disparity maps ``(1, 1, H, W)`` px (0 = no point) to
+            pass as they are, or None.
+        scan: the raw scan ``(N, 3|4)`` float32 in the Lidar's frame, to pass with
+            ``calibration`` (then ``lidar_left`` is None), or None.
+        calibration: the frame's calibration, or None.
+        camera: ``(focal px, baseline m, doffs px)`` or None.
+        principal: ``(cx, cy)`` px of the left camera where ``camera`` is known, else None.
+        lidar_points: pixels of the left view with a Lidar point.
+    """
+
+    left: object
+    right: object
+    lidar_left: object = None
+    lidar_right: object = None
+    scan: object = None
+    calibration: object = None
+    camera: tuple[float, float, float] | None = None
+    principal: tuple[float, float] | None = None
+    lidar_points: int = 0
+
+
+def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, principal=None,
+               where: str = "") -> LoadedFrame:
+    """Read one frame (:class:`LoadedFrame`). A scan with a calibration stays raw points for
+    :func:`lsn.fuse` to project, unless a right Lidar PNG is given: then its left map is
+    projected here. ``principal`` is ``(cx, cy)`` for ``focal`` / ``baseline`` (default:
+    the image centre)."""
+    import torch
+
+    from lsn.data.folder import POINT_SUFFIXES
+    from lsn.data.geometry import lidar_to_disparity
+    from lsn.inference import right_lidar_from_left
+    from lsn.io import read_points
+
+    left_name, right_name = (f"{where}left", f"{where}right") if where else ("LEFT", "RIGHT")
+    left = read_image_arg(frame.left, left_name)
+    right = read_image_arg(frame.right, right_name)
+    if left.shape != right.shape:
+        raise UsageError(f"{right_name}: expected the size of the left image "
+                         f"{size_text(*left.shape[:2])}, got {size_text(*right.shape[:2])} "
+                         f"({frame.right})")
+    height, width = left.shape[:2]
+    points = frame.lidar is not None and frame.lidar.suffix.lower() in POINT_SUFFIXES
+    lidar_name = f"{where}lidar" if where else "--lidar"
+    calibration = None
+    if frame.calib is not None:
+        calibration = read_calibration_arg(frame.calib, f"{where}calib" if where else "--calib",
+                                           cameras, need_lidar=points)
+        if calibration.image_size is not None and calibration.image_size != (height, width):
+            print(f"lsn infer: warning: the calibration is for "
+                  f"{size_text(*calibration.image_size)} images, the pair is "
+                  f"{size_text(height, width)}", file=sys.stderr)
+    loaded = LoadedFrame(left, right, calibration=calibration)
+    if frame.lidar is not None:
+        if points:
+            if calibration is None:
+                raise UsageError(f"{lidar_name}: a point cloud ({frame.lidar.name}) needs a "
+                                 "calibration to project it (--calib: a KITTI calib file)")
+            try:
+                scan = read_points(frame.lidar)
+            except ValueError as error:
+                raise UsageError(f"{lidar_name}: {error}") from None
+            # the left map: the points the message counts, and the input with a right PNG
+            lidar_left = lidar_to_disparity(torch.from_numpy(scan), calibration, height,
+                                            width)[None]
+            loaded.lidar_points = int((lidar_left > 0).sum())
+            if frame.lidar_right is None:
+                loaded.scan = scan              # lsn.fuse projects it into both views
+            else:
+                loaded.lidar_left = lidar_left
+        else:
+            loaded.lidar_left = _read_lidar_png(frame.lidar, lidar_name, height, width)
+            loaded.lidar_points = int((loaded.lidar_left > 0).sum())
+    if frame.lidar_right is not None:
+        if loaded.lidar_left is None:
+            raise UsageError(f"{where}lidar-right: given without a left Lidar (--lidar)")
+        loaded.lidar_right = _read_lidar_png(frame.lidar_right, f"{where}lidar-right" if where
+                                             else "--lidar-right", height, width)
+    elif loaded.lidar_left is not None:
+        loaded.lidar_right = right_lidar_from_left(loaded.lidar_left)
+    if calibration is not None:
+        loaded.camera = (calibration.focal, calibration.baseline, calibration.doffs)
+        loaded.principal = (float(calibration.P_left[0, 2]), float(calibration.P_left[1, 2]))
+    elif focal is not None:
+        loaded.camera = (focal, baseline, 0.0)
+        loaded.principal = ((width - 1) / 2, (height - 1) / 2) if principal is None else (
+            float(principal[0]), float(principal[1]))
+    return loaded
+
+
+def _read_lidar_png(path: Path, what: str, height: int, width: int):
+    import torch
+
+    from lsn.io import read_disparity_png
+
+    try:
+        disparity = read_disparity_png(path)
+    except FileNotFoundError:
+        raise UsageError(f"{what}: file {str(path)!r} does not exist") from None
+    except Exception as error:
+        raise UsageError(f"{what}: cannot read {str(path)!r} as a KITTI 16-bit disparity PNG "
+                         f"({' '.join(str(error).split())[:200]})") from None
+    if disparity.shape != (height, width):
+        raise UsageError(f"{what}: expected a map of the images' size, {size_text(height, width)}, "
+                         f"got {size_text(*disparity.shape[:2])} ({path})")
+    return torch.from_numpy(disparity)[None, None]

@@ -1,0 +1,96 @@
+"""What ``lsn infer`` writes for a frame (see :mod:`lsn.commands.infer` for the layout), each
+file atomically, and whether a frame's outputs are complete (to resume a run)."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+
+from lsn.commands import UsageError
+from lsn.commands.frames import Frame
+
+
+@dataclass
+class CloudOptions:
+    """What ``--pointcloud`` needs beside the disparity: the left image's colours (uint8
+    ``H x W x 3``), the principal point ``(cx, cy)`` px, and the farthest depth kept, m."""
+
+    colors: object
+    principal: tuple[float, float]
+    max_depth: float = 80.0
+
+
+def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *,
+                  confidence=None, min_confidence: float = 0.0,
+                  cloud: CloudOptions | None = None) -> dict:
+    """Write the outputs of one frame (see the module); return ``{kind: path}``.
+
+    Args:
+        disparity: ``(H, W)`` px (NumPy, as :func:`lsn.fuse` gives it) or a tensor
+            ``(1, 1, H, W)``.
+        camera: ``(focal px, baseline m, doffs px)`` or None (no depth, no point cloud).
+        max_disparity: the preview's last colour, px (None: the map's largest).
+        confidence: ``(H, W)`` in [0, 1], or None: no confidence PNG, nothing masked.
+        min_confidence: pixels whose confidence is below it are written as no value.
+        cloud: write the point cloud (needs ``camera``), or None.
+    """
+    import numpy as np
+    import torch
+
+    from lsn.data.geometry import disparity_to_depth
+    from lsn.io import (PNG_MAX, as_map, to_uint8, write_confidence_png, write_depth_png,
+                        write_disparity_png, write_image)
+    from lsn.pointcloud import disparity_to_camera_points, write_ply
+    from lsn.viz import add_disparity_bar, add_title, colorize_disparity
+
+    d = np.clip(np.nan_to_num(as_map(disparity, "disparity")), 0.0, PNG_MAX).astype(np.float32)
+    c = None if confidence is None else as_map(confidence, "confidence").astype(np.float32)
+    if c is not None and min_confidence > 0:
+        d = np.where(c >= min_confidence, d, np.float32(0.0))
+    paths = {"disparity": out / "disparity" / f"{name}.png"}
+    write_disparity_png(paths["disparity"], d)
+    depth = None
+    if camera is not None:
+        focal, baseline, doffs = camera
+        depth = disparity_to_depth(torch.from_numpy(d).to(torch.float64), focal, baseline,
+                                   doffs).numpy()
+        paths["depth"] = out / "depth" / f"{name}.png"
+        write_depth_png(paths["depth"], np.where(depth <= PNG_MAX, depth, 0.0))
+    if c is not None:
+        paths["confidence"] = out / "confidence" / f"{name}.png"
+        write_confidence_png(paths["confidence"], c)
+    paths["color"] = out / "color" / f"{name}.png"
+    top = max(float(d.max()), 1.0) if max_disparity is None else float(max_disparity)
+    kept = "" if c is None or min_confidence <= 0 else f", confidence >= {min_confidence:g}"
+    write_image(paths["color"], add_title(add_disparity_bar(colorize_disparity(d, top), top),
+                                          f"{name}: disparity (lsn){kept}"))
+    if cloud is not None:
+        if camera is None or depth is None:
+            raise UsageError("--pointcloud: needs the camera's focal length and baseline "
+                             "(--calib, or --focal and --baseline)")
+        focal, baseline, doffs = camera
+        keep = (depth > 0) & (depth <= cloud.max_depth)
+        points = disparity_to_camera_points(d, focal, baseline, *cloud.principal, doffs,
+                                            mask=keep)
+        colors = to_uint8(cloud.colors)[keep]
+        paths["pointcloud"] = out / "pointcloud" / f"{name}.ply"
+        write_ply(paths["pointcloud"], points, colors, None if c is None else c[keep])
+    return paths
+
+
+OUTPUT_KINDS = ("disparity", "depth", "confidence", "color", "pointcloud")
+
+
+def outputs_complete(out: Path, frame: Frame, args: argparse.Namespace) -> bool:
+    """Whether every output this run would write for ``frame`` is there (each file is
+    written atomically, so one that exists is whole): disparity, confidence and colour,
+    depth where the camera is known (a calibration or --focal), the point cloud with
+    --pointcloud."""
+    kinds = ["disparity", "confidence", "color"]
+    if frame.calib is not None or args.focal is not None:
+        kinds.append("depth")
+    if args.pointcloud:
+        kinds.append("pointcloud")
+    return all((out / kind / f"{frame.name}.{'ply' if kind == 'pointcloud' else 'png'}"
+                ).is_file() for kind in kinds)
