@@ -50,7 +50,7 @@ def test_psm_output_shape_and_early_fusion_input():
 
 def test_psm_pooling_of_one_value_in_training_is_a_clear_error():
     enc = PSMEncoder(channels=8, width=4, blocks=(1, 1, 1, 1)).train()
-    with pytest.raises(ValueError, match="psm: a pooling window of 16 on a 8 x 16 \(H x W\) feature map"):
+    with pytest.raises(ValueError, match=r"psm: a pooling window of 16 on a 8 x 16 \(H x W\) feature map"):
         enc(torch.zeros(1, 3, 32, 64))
 
 
