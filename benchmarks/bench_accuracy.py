@@ -50,10 +50,10 @@ import torch
 
 import lsn
 import vpp  # beside this script: the peer's virtual patterns
-from lsn.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
+from lsn.pipeline.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
 from lsn.classical.census_sgm import census_sgm
 from lsn.classical.sgbm import sgbm
-from lsn.disparity_range import choose_range
+from lsn.pipeline.disparity_range import choose_range
 from lsn.io import to_uint8
 
 COLUMNS = ("bad2", "bad3", "epe", "seconds")

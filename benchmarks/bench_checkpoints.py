@@ -34,10 +34,10 @@ import numpy as np
 import torch
 
 import lsn
-from lsn.baselines import fill_holes
+from lsn.pipeline.baselines import fill_holes
 from lsn.classical.census_sgm import census_sgm
 from lsn.data.validation import validation_scenes
-from lsn.disparity_range import choose_range
+from lsn.pipeline.disparity_range import choose_range
 from bench_accuracy import scores, synthetic_scenes  # beside this script
 
 REFERENCE = "census SGM guided, holes filled"

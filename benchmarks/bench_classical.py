@@ -45,7 +45,7 @@ def kitti_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
         lidar = np.where(rng.random((375, 1242)) < 0.05, 40.0, 0.0).astype(np.float32)
         return base[:, :1242], base[:, 40:], lidar, "synthetic 375x1242 pair, shift 40 px"
     from lsn.data import read_calibration
-    from lsn.inputs import lidar_maps_from_points
+    from lsn.pipeline.inputs import lidar_maps_from_points
     from lsn.io import read_image, read_points, to_uint8
 
     left, right = (to_uint8(read_image(frame / side / "000000.png"), side)

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 import lsn
-from lsn.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
+from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from lsn.files import atomic_write_bytes
 from lsn.metrics import SPARSIFICATION_STEPS, sparsification
 

@@ -52,13 +52,13 @@ import torch
 import lsn
 from bench_classical import kitti_frame, median_seconds, opencv_sgbm, peak_mb  # beside this
 from lsn.classical.base import match
-from lsn.confidence import blend, network_confidence
-from lsn.confidence_merge import confidence_merge
+from lsn.pipeline.confidence import blend, network_confidence
+from lsn.pipeline.confidence_merge import confidence_merge
 from lsn.factory import create_model
-from lsn.fusion import ADAPT_STEPS, CLASSICAL_MATCHER, MODEL, _inputs
-from lsn.inference import predict, working_range
-from lsn.inputs import lidar_maps_from_points
-from lsn.resize import resize_map, upsample_disparity
+from lsn.pipeline.fusion import ADAPT_STEPS, CLASSICAL_MATCHER, MODEL, _inputs
+from lsn.pipeline.inference import predict, working_range
+from lsn.pipeline.inputs import lidar_maps_from_points
+from lsn.pipeline.resize import resize_map, upsample_disparity
 
 CONES = "middlebury2003/cones@64"
 """The validation scene timed beside the KITTI frame."""

@@ -1,7 +1,7 @@
 """Which Lidar guidance of the cost volume helps the lite network most (issue 3).
 
 For each guidance (``none``, ``gaussian``, ``hint_plane``) the lite preset is adapted from
-the same random weights to single synthetic frames (:func:`lsn.fusion.adaptation`: the
+the same random weights to single synthetic frames (:func:`lsn.pipeline.fusion.adaptation`: the
 feedback loop and the paper's losses, no ground truth) and evaluated against the
 generator's ground truth after each of ``--at`` steps: bad-3, EPE and the seconds of
 adaptation so far, with the nearest-fill Lidar interpolation as the reference to reach.
@@ -20,9 +20,9 @@ import numpy as np
 import torch
 
 import lsn
-from lsn.baselines import nearest_fill
+from lsn.pipeline.baselines import nearest_fill
 from lsn.data.synthetic import SyntheticScenes
-from lsn.fusion import adaptation
+from lsn.pipeline.fusion import adaptation
 from lsn.metrics import evaluate
 
 GUIDANCE = ("none", "gaussian", "hint_plane")

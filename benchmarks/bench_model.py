@@ -47,7 +47,7 @@ def inputs(height: int, width: int, seed: int = 0) -> tuple[Tensor, ...]:
     """(left, right, lidar_left, lidar_right, target): the motorcycle pair at (height, width)."""
     from skimage.data import stereo_motorcycle
 
-    from lsn.inference import right_lidar_from_left
+    from lsn.pipeline.inference import right_lidar_from_left
 
     left, right, disp = stereo_motorcycle()
     to = lambda a: torch.from_numpy(a).permute(2, 0, 1)[None].float() / 255  # noqa: E731

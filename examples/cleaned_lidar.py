@@ -30,12 +30,12 @@ import torch
 from _ablation_cli import EXAMPLES, PAPER_EPOCHS, parse
 from lsn.ablation import Row, cpu_scale, paper_scale, row_spec, start_weights
 from lsn.build import build_filter
-from lsn.disparity_range import using_range
-from lsn.feedback import clean_lidar
+from lsn.pipeline.disparity_range import using_range
+from lsn.filters.loop import clean_lidar
 from lsn.files import atomic_write_bytes
-from lsn.inference import right_lidar_from_left, working_range
-from lsn.run_spec import DataSpec
-from lsn.train import Trainer, TrainOptions
+from lsn.pipeline.inference import right_lidar_from_left, working_range
+from lsn.training.run_spec import DataSpec
+from lsn.training.trainer import Trainer, TrainOptions
 from lsn.viz import save_inspection
 
 NAME = "cleaned_lidar"

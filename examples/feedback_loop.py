@@ -25,11 +25,11 @@ from _ablation_cli import LINES, parse, publish, scale_from, train_and_judge
 from lsn.ablation import METRICS, Row, Scale, ordering, row_spec, table
 from lsn.build import build_filter
 from lsn.data.validation import validation_scenes
-from lsn.disparity_range import using_range
-from lsn.feedback import clean_lidar
-from lsn.inference import right_lidar_from_left, working_range
-from lsn.inputs import prepare_pair
-from lsn.resize import resize_sparse_disparity
+from lsn.pipeline.disparity_range import using_range
+from lsn.filters.loop import clean_lidar
+from lsn.pipeline.inference import right_lidar_from_left, working_range
+from lsn.pipeline.inputs import prepare_pair
+from lsn.pipeline.resize import resize_sparse_disparity
 
 NAME = "feedback_loop"
 ROWS = [
@@ -48,7 +48,7 @@ def removed_points(net: torch.nn.Module, row: Row, scale: Scale, scenes: Sequenc
     label), removed ones, removed wrong ones; pooled over the scenes.
 
     A point moved to the working size keeps its label: where several land on one pixel the
-    nearest wins (:func:`lsn.resize.resize_sparse_disparity`), so the pixel's point is wrong
+    nearest wins (:func:`lsn.pipeline.resize.resize_sparse_disparity`), so the pixel's point is wrong
     when the nearest of the wrong points alone is that point.
     """
     lidar_filter = build_filter(row_spec(row, scale).filter)

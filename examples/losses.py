@@ -19,7 +19,7 @@ from typing import Sequence
 from _ablation_cli import parse, publish, scale_from, train_and_judge
 from lsn.ablation import METRICS, Row, Scale, ordering, row_key, row_spec, table
 from lsn.build import loss_spec
-from lsn.train import TrainOptions
+from lsn.training.trainer import TrainOptions
 
 NAME = "losses"
 PRESETS = {"L_l": "lidar-only", "L_w + L_s": "warping-smoothness",

@@ -13,9 +13,9 @@ method has a consistent performance". Here, at CPU scale (``--scale cpu``, the d
   true disparity (:mod:`lsn.data.noise`, ``sampling="random"``), then rising noise: Gaussian
   noise of ``sigma`` px on every point and a share of random outliers (uniform disparities
   off the truth), level by level (``--sigmas``, ``--outliers``);
-- rows: the input Lidar on its own pixels; its nearest fill (:func:`lsn.baselines.nearest_fill`);
+- rows: the input Lidar on its own pixels; its nearest fill (:func:`lsn.pipeline.baselines.nearest_fill`);
   SINet and S2D (:mod:`lsn.completion`), **supervised on the synthetic scenes' ground
-  truth** (:func:`lsn.completion_training.train_completion`, ``--steps`` steps, noise-free
+  truth** (:func:`lsn.training.completion.train_completion`, ``--steps`` steps, noise-free
   10 % inputs); the lsn network (``lidarstereonet-lite``, the shipped weights, trained
   without labels) through :func:`lsn.predict`; and :func:`lsn.fuse` (the network with SGBM
   and the confidence merge);
@@ -58,15 +58,15 @@ import numpy as np
 import torch
 
 import lsn
-from lsn.baselines import nearest_fill
-from lsn.completion_training import build_completion, train_completion
+from lsn.pipeline.baselines import nearest_fill
+from lsn.training.completion import build_completion, train_completion
 from lsn.data.calibration import pinhole_calibration
 from lsn.data.noise import GaussianNoise, LidarNoiseSpec, Outliers, simulate_lidar_map
 from lsn.files import atomic_write_bytes
 from lsn.io import write_image
 from lsn.metrics import evaluate
-from lsn.registries import COMPLETION
-from lsn.resize import resize_sparse_disparity
+from lsn.config.registries import COMPLETION
+from lsn.pipeline.resize import resize_sparse_disparity
 from lsn.viz import line_plot
 
 HERE = Path(__file__).resolve().parent
@@ -137,7 +137,7 @@ def noisy_lidar(scene: Any, sigma: float, outliers: float, seed: int) -> np.ndar
 
 def shrink(scene: Any, scale: float) -> Any:
     """The scene at ``scale`` times its size: images by area averaging, the ground truth's
-    points moved (:func:`lsn.resize.resize_sparse_disparity`, values times the ratio)."""
+    points moved (:func:`lsn.pipeline.resize.resize_sparse_disparity`, values times the ratio)."""
     if scale == 1:
         return scene
     height, width = scene.gt.shape

@@ -11,25 +11,24 @@ registered, interchangeable components.
 
 from lsn._version import __version__
 from lsn.errors import InputError, InputTypeError, LsnError
-from lsn.spec import Spec, SpecError
-from lsn.registry import PluginError, RegistryError, UnknownComponentError
-from lsn.registries import CLASSICAL, COMPLETION, ENCODERS, FILTERS, LOSSES, MATCHING
+from lsn.config.spec import Spec, SpecError
+from lsn.config.registry import PluginError, RegistryError, UnknownComponentError
+from lsn.config.registries import CLASSICAL, COMPLETION, ENCODERS, FILTERS, LOSSES, MATCHING
 
-# Built-in components register themselves when their package is imported.
-# the built-in components register themselves as their packages are imported; ``from lsn
-# import`` (not ``import lsn.x``) so that no name ``lsn`` is left inside the package
+# The built-in components register themselves as their packages are imported; ``from lsn
+# import`` (not ``import lsn.x``), so that no name ``lsn`` is left inside the package.
 from lsn import encoders, matching, losses, filters  # noqa: E402,F401
 from lsn import classical  # noqa: E402,F401  (OpenCV is imported on first use)
 from lsn import completion  # noqa: E402,F401  (the depth-completion baselines)
 
-from lsn.modelspec import ModelSpec  # noqa: E402
-from lsn.presets import FILTER_PRESETS, LOSS_PRESETS, MODEL_PRESETS  # noqa: E402
+from lsn.config.modelspec import ModelSpec  # noqa: E402
+from lsn.config.presets import FILTER_PRESETS, LOSS_PRESETS, MODEL_PRESETS  # noqa: E402
 from lsn.build import build_filter, build_loss, build_model, model_spec  # noqa: E402
-from lsn import model_presets  # noqa: E402,F401  (registers the model presets)
+from lsn.config import models as _models  # noqa: E402,F401  (registers the model presets)
 from lsn.checkpoint import CheckpointError  # noqa: E402
 from lsn.factory import create_model, list_models  # noqa: E402
-from lsn.inference import PredictResult, predict  # noqa: E402
-from lsn.fusion import FuseResult, fuse  # noqa: E402
+from lsn.pipeline.inference import PredictResult, predict  # noqa: E402
+from lsn.pipeline.fusion import FuseResult, fuse  # noqa: E402
 
 __all__ = [
     "CLASSICAL", "COMPLETION", "ENCODERS", "FILTERS", "LOSSES", "MATCHING", "FILTER_PRESETS", "LOSS_PRESETS",

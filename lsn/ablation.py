@@ -44,7 +44,7 @@ from lsn.build import model_spec
 from lsn.errors import InputError, size_text
 from lsn.evaluation import evaluate_model
 from lsn.factory import merge_changes
-from lsn.inference import right_lidar_from_left
+from lsn.pipeline.inference import right_lidar_from_left
 from lsn.pretrained import SHIPPED, load_weights, read_weights
 
 METRICS = ("abs_rel", "kitti_bad2", "kitti_bad3", "kitti_bad5")
@@ -89,8 +89,8 @@ class Scale:
     Attributes:
         name: ``"cpu"`` or ``"paper"``.
         model: the model preset (or spec) the rows change.
-        data: a run spec's ``data`` section (:class:`lsn.run_spec.DataSpec`).
-        train: a run spec's ``train`` section (:class:`lsn.train.TrainOptions`).
+        data: a run spec's ``data`` section (:class:`lsn.training.run_spec.DataSpec`).
+        train: a run spec's ``train`` section (:class:`lsn.training.trainer.TrainOptions`).
         init: weights every row starts from (None: the model's initialisation).
         evaluate: ``(network, row) -> {metric: value}``.
         training: how rows train, in words (without the number of steps).
@@ -297,8 +297,8 @@ def train_row(row: Row, scale: Scale, out: str | Path, *, steps: int | None = No
     """The network of ``row`` trained at ``scale`` (resumed or reused from ``out``), in
     eval mode; ``steps`` overrides the scale's (the suite's smoke mode)."""
     from lsn.files import atomic_write_bytes
-    from lsn.run_spec import DataSpec
-    from lsn.train import Trainer, TrainOptions
+    from lsn.training.run_spec import DataSpec
+    from lsn.training.trainer import Trainer, TrainOptions
 
     options = TrainOptions(**{**scale.train, **({} if steps is None else {"steps": steps})})
     spec = row_spec(row, scale)

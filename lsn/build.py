@@ -10,11 +10,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-from lsn.modelspec import ModelSpec
-from lsn.presets import FILTER_PRESETS, LOSS_PRESETS, MODEL_PRESETS, Presets
-from lsn.registries import FILTERS, LOSSES
-from lsn.registry import Registry, unknown_message
-from lsn.spec import Spec, SpecError, read_json, resolve_spec, validate
+from lsn.config.modelspec import ModelSpec
+from lsn.config.presets import FILTER_PRESETS, LOSS_PRESETS, MODEL_PRESETS, Presets
+from lsn.config.registries import FILTERS, LOSSES
+from lsn.config.registry import Registry, unknown_message
+from lsn.config.spec import Spec, SpecError, read_json, resolve_spec, validate
 
 
 def _raw(value: Any, presets: Presets, registry: Registry | None) -> Any:

@@ -8,7 +8,7 @@ There are two kinds:
 - value checks (:func:`check_finite`, :func:`check_values`, :func:`check_image`) read the
   values, which on a GPU waits for the device (a host sync) and breaks a compiled graph.
   They belong at the public doors only: :func:`lsn.predict`, :func:`lsn.fuse` (through
-  :mod:`lsn.inference`), the datasets (:func:`lsn.data.sample.check_sample`) and the CLI.
+  :mod:`lsn.pipeline.inference`), the datasets (:func:`lsn.data.sample.check_sample`) and the CLI.
 """
 
 from __future__ import annotations

@@ -35,15 +35,15 @@ from typing import Any
 
 import numpy as np
 
-from lsn.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
+from lsn.pipeline.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
 from lsn.classical.census_sgm import census_sgm
 from lsn.classical.sgbm import sgbm
 from lsn.data.calibration import Calibration, pinhole_calibration
 from lsn.data.kitti_constants import KITTI_LINES
 from lsn.data.noise import simulate_lidar_map
-from lsn.disparity_range import choose_range
+from lsn.pipeline.disparity_range import choose_range
 from lsn.files import atomic_write_bytes
-from lsn.fusion import ADAPT_SCALE, ADAPT_STEPS, MODEL, fuse
+from lsn.pipeline.fusion import ADAPT_SCALE, ADAPT_STEPS, MODEL, fuse
 from lsn.io import write_disparity_png, write_image
 from lsn.metrics import evaluate
 from lsn.pretrained import SHIPPED
@@ -249,7 +249,7 @@ def _resize(size: float, left: np.ndarray, right: np.ndarray, gt: np.ndarray,
     """The pair, its truth and its Lidar at ``size`` times their resolution."""
     import torch
 
-    from lsn.resize import resize_sparse_disparity, scaled_size
+    from lsn.pipeline.resize import resize_sparse_disparity, scaled_size
 
     shape = scaled_size(gt.shape[0], gt.shape[1], size)
     small_gt = resize_sparse_disparity(torch.from_numpy(gt), shape).numpy()

@@ -1,6 +1,6 @@
 """Evaluating a model on a dataset with ground truth: the paper's metric table.
 
-:func:`evaluate_model` runs :func:`lsn.inference.predict` on every frame of a dataset that
+:func:`evaluate_model` runs :func:`lsn.pipeline.inference.predict` on every frame of a dataset that
 has ground truth (``gt_left``), accumulates the metrics of :mod:`lsn.metrics` (both
 bad-pixel definitions: the pure threshold ``bad*`` and KITTI's ``> tau px and > 5 %``
 ``kitti_bad*``), pooled over all pixels and averaged per image, for the regions the
@@ -91,8 +91,8 @@ def evaluate_model(net: torch.nn.Module, dataset: Any, *, max_frames: int | None
     Raises:
         ValueError: the dataset has no frame with ground truth.
     """
-    from lsn.fusion import fuse
-    from lsn.inference import predict
+    from lsn.pipeline.fusion import fuse
+    from lsn.pipeline.inference import predict
     from lsn.progress import progress as progress_bar
 
     if max_frames is not None and max_frames < 1:

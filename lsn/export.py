@@ -12,7 +12,7 @@ with ``left``, ``right`` images ``(1, 3, H, W)`` float32 in [0, 1], ``lidar_left
 ``lidar_right`` Lidar disparity maps ``(1, 1, H, W)`` float32 in px of the image (0 = no
 point; zeros everywhere for pure stereo) and ``disparity`` the left view's dense disparity
 ``(1, 1, H, W)`` float32 in px, in [0, D - 1]. A right map is an input: where only the left
-one is known, :func:`lsn.inference.right_lidar_from_left` makes it before calling the
+one is known, :func:`lsn.pipeline.inference.right_lidar_from_left` makes it before calling the
 exported file.
 
 Fixed at export, so chosen there:
@@ -21,12 +21,12 @@ Fixed at export, so chosen there:
   window are computed from the shapes while tracing; another size needs another export;
 - the disparity range D (``max_disparity``, default the network's own): the volume has
   D/4 planes. ``lsn.predict`` and ``lsn.fuse`` choose the range from the data
-  (:func:`lsn.disparity_range.choose_range`); an exported file cannot, so pick one that
+  (:func:`lsn.pipeline.disparity_range.choose_range`); an exported file cannot, so pick one that
   covers the scenes (a multiple of 16).
 
 What of :func:`lsn.fuse` is not in the file, and why:
 
-- SGBM (:mod:`lsn.classical`) and the merge with it (:mod:`lsn.confidence_merge`): SGBM is
+- SGBM (:mod:`lsn.classical`) and the merge with it (:mod:`lsn.pipeline.confidence_merge`): SGBM is
   OpenCV's, not torch. Without a Lidar, ``lsn.fuse`` also feeds SGBM's disparities to the
   network as its hints: compute them outside and pass them as ``lidar_left``/``lidar_right``;
 - the data-dependent choice of the range (above), and the resizing of ``scale`` /
@@ -64,7 +64,7 @@ from typing import Any, Iterator
 import torch
 from torch import Tensor, nn
 
-from lsn.disparity_range import round_up16, using_range
+from lsn.pipeline.disparity_range import round_up16, using_range
 from lsn.errors import InputError, InputTypeError
 from lsn.files import atomic_write_bytes
 from lsn.filters import FeedbackFilter, RobustOnly
@@ -97,7 +97,7 @@ class InferenceGraph(nn.Module):
         net: a :class:`~lsn.model.LidarStereoNet` (its weights are shared, not copied).
         lidar_filter: a ``feedback`` or ``robust_only`` Lidar filter module
             (:func:`lsn.build.build_filter`) to clean the Lidar with a first pass of the
-            network (the Verify pass of :func:`lsn.feedback.clean_lidar`, as
+            network (the Verify pass of :func:`lsn.filters.loop.clean_lidar`, as
             ``lsn.predict(clean_lidar=True)``); None: the raw Lidar is fused, as in the paper.
 
     ``forward(left, right, lidar_left, lidar_right)``: images ``(B, 3, H, W)`` in [0, 1],

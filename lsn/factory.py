@@ -18,7 +18,7 @@ from typing import Any
 from lsn.build import model_spec
 from lsn.checkpoint import CheckpointError
 from lsn.errors import InputTypeError
-from lsn.presets import MODEL_PRESETS
+from lsn.config.presets import MODEL_PRESETS
 from lsn.pretrained import (SHIPPED, architecture_difference, load_weights, read_weights,
                             shipped_weights)
 

@@ -51,16 +51,29 @@ def _existing(path: PathLike) -> Path:
 
 
 def as_map(x: object, name: str = "map") -> np.ndarray:
-    """A single-channel map as an ``(H, W)`` float64 array, from NumPy or torch."""
+    """A single-channel map as an ``(H, W)`` float64 array, from NumPy or torch: leading
+    size-1 axes dropped (``(1, H, W)``, ``(1, 1, H, W)``); an error naming ``name`` for any
+    other shape, and for what is not numbers (bools, strings, objects). The one map check of
+    lsn (files, point clouds, Lidar simulation, the CLI)."""
     if isinstance(x, torch.Tensor):
-        x = x.detach().cpu().double().numpy()
-    array = np.asarray(x, dtype=np.float64)
+        x = x.detach().cpu().numpy()
+    if isinstance(x, (str, bytes)) or x is None:
+        raise InputTypeError(f"{name}: expected a map (an array), got {type(x).__name__}")
+    try:
+        array = np.asarray(x)
+    except (TypeError, ValueError) as error:
+        raise InputTypeError(f"{name}: expected a map (an array), got {type(x).__name__} "
+                             f"({error})") from None
+    shape = array.shape
     while array.ndim > 2 and array.shape[0] == 1:
         array = array[0]
     if array.ndim != 2:
         raise InputError(f"{name}: expected a map of shape (H, W), (1, H, W) or (1, 1, H, W), "
-                         f"got {tuple(np.shape(x))}")
-    return array
+                         f"got {tuple(shape)}")
+    if array.dtype == np.bool_ or not (np.issubdtype(array.dtype, np.floating)
+                                       or np.issubdtype(array.dtype, np.integer)):
+        raise InputTypeError(f"{name}: expected numbers, got {array.dtype}")
+    return array.astype(np.float64)
 
 
 def _image_array(x: object, name: str) -> np.ndarray:

@@ -27,8 +27,8 @@ from torch import Tensor, nn
 from lsn.checks import check_disparity_layout, check_image_layout, check_same_size
 from lsn.errors import InputError, InputTypeError
 from lsn.matching.recompute import recompute
-from lsn.modelspec import ModelSpec
-from lsn.registries import ENCODERS, MATCHING
+from lsn.config.modelspec import ModelSpec
+from lsn.config.registries import ENCODERS, MATCHING
 
 FusionStrategy = Literal["late", "early"]
 """Where the Lidar joins the images: ``late`` (the paper) or ``early``."""
@@ -63,7 +63,7 @@ class LidarStereoNet(nn.Module):
         fusion: ``late`` (concatenate features, the paper) or ``early`` (the Lidar
             disparity, divided by the head's maximum disparity, as a fourth image channel;
             the image encoder must then take 4 channels).
-        spec: the :class:`~lsn.modelspec.ModelSpec` it was built from, if any.
+        spec: the :class:`~lsn.config.modelspec.ModelSpec` it was built from, if any.
 
     Build it with :func:`lsn.build_model` or :meth:`from_spec`; call it as
     ``model(left, right, lidar_left=None, lidar_right=None, *, both_views=None)``.
@@ -122,7 +122,7 @@ class LidarStereoNet(nn.Module):
     @max_disparity.setter
     def max_disparity(self, value: int) -> None:
         """Run the same weights over another range (a multiple of 16, see
-        :func:`lsn.disparity_range.choose_range`); the spec follows."""
+        :func:`lsn.pipeline.disparity_range.choose_range`); the spec follows."""
         settable = getattr(type(self.matching), "max_disparity", None)
         if not (isinstance(settable, property) and settable.fset is not None):
             raise InputTypeError(f"max_disparity: the matching head "

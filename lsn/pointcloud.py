@@ -41,6 +41,7 @@ import torch
 
 from lsn.errors import InputError, InputTypeError
 from lsn.files import atomic_write_bytes
+from lsn.io import as_map
 
 __all__ = ["camera_points_to_disparity", "disparity_to_camera_points", "read_ply", "write_ply"]
 
@@ -83,20 +84,6 @@ def _points(x: Any) -> np.ndarray:
     return p
 
 
-def _map(x: Any, name: str) -> np.ndarray:
-    """An ``(H, W)`` map (leading size-1 axes dropped) as float64."""
-    array = _array(x, name)
-    while array.ndim > 2 and array.shape[0] == 1:
-        array = array[0]
-    if array.ndim != 2:
-        raise InputError(f"{name}: expected a map of shape (H, W), (1, H, W) or (1, 1, H, W), "
-                         f"got {tuple(_array(x, name).shape)}")
-    if array.dtype == np.bool_ or not (np.issubdtype(array.dtype, np.floating)
-                                       or np.issubdtype(array.dtype, np.integer)):
-        raise InputTypeError(f"{name}: expected numbers, got {array.dtype}")
-    return array.astype(np.float64)
-
-
 def _number(value: Any, name: str, positive: bool = False) -> float:
     try:
         number = float(value)
@@ -136,7 +123,7 @@ def disparity_to_camera_points(disparity: Any, focal: float, baseline: float, cx
         InputError / InputTypeError naming the argument: a map of another layout, a
         non-positive focal or baseline, a mask of another shape.
     """
-    d = _map(disparity, "disparity")
+    d = as_map(disparity, "disparity")
     focal, baseline, cx, cy, doffs = _camera(focal, baseline, cx, cy, doffs)
     keep = np.isfinite(d) & (d > 0) & (d + doffs > 0)
     if mask is not None:
@@ -181,23 +168,17 @@ def camera_points_to_disparity(points: Any, focal: float, baseline: float, cx: f
         raise InputError(f"size: expected (H, W), got {size!r}") from None
     if height < 1 or width < 1:
         raise InputError(f"size: expected positive (H, W), got {size!r}")
-    p = p.astype(np.float64)
-    out = np.zeros((height, width), np.float64)
-    x, y, z = p[:, 0], p[:, 1], p[:, 2]
-    front = np.isfinite(p).all(axis=1) & (z > 0)
-    x, y, z = x[front], y[front], z[front]
-    col = np.floor(focal * x / z + cx + 0.5)
-    row = np.floor(focal * y / z + cy + 0.5)
-    value = focal * baseline / z - doffs
-    inside = (col >= 0) & (col < width) & (row >= 0) & (row < height) & (value > 0)
-    flat = (row[inside] * width + col[inside]).astype(np.int64)
-    z, value = z[inside], value[inside]
-    order = np.lexsort((z, flat))  # by pixel, the nearest first
-    flat, value = flat[order], value[order]
-    first = np.ones(len(flat), bool)
-    first[1:] = flat[1:] != flat[:-1]
-    out.reshape(-1)[flat[first]] = value[first]
-    return out
+    from lsn.data.geometry import zbuffer
+
+    p = torch.from_numpy(p.astype(np.float64))
+    x, y, z = p.unbind(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = torch.stack([focal * x / z + cx, focal * y / z + cy], 1)
+    # the z-buffer keeps the nearest point of each pixel; a point with D <= 0 is dropped
+    depth = torch.where(torch.isfinite(p).all(1) & (focal * baseline / z - doffs > 0), z, 0.0)
+    nearest = zbuffer(uv, depth, height, width).numpy()
+    with np.errstate(divide="ignore"):
+        return np.where(nearest > 0, focal * baseline / nearest - doffs, 0.0)
 
 
 # -- PLY ----------------------------------------------------------------------------------------

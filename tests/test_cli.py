@@ -70,7 +70,7 @@ def test_a_bad_command_line_exits_2_with_the_usage(capsys):
 def test_list_names_every_registered_component(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    for registry in lsn.registries.ALL.values():
+    for registry in lsn.config.registries.ALL.values():
         for name in registry.names():
             assert f"  {name} " in out, name
     for presets in (lsn.MODEL_PRESETS, lsn.LOSS_PRESETS, lsn.FILTER_PRESETS, NOISE_PRESETS):

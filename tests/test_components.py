@@ -1,6 +1,6 @@
 """One battery over every registered component, the kornia way.
 
-Every name that ``registry.names()`` lists in every registry of :data:`lsn.registries.ALL`
+Every name that ``registry.names()`` lists in every registry of :data:`lsn.config.registries.ALL`
 (built-ins and the entry-point plugins installed in the environment, read at collection
 time) goes through the same checks:
 
@@ -39,7 +39,7 @@ from torch.autograd import gradcheck
 import lsn  # noqa: F401  (registers the built-ins)
 import lsn.completion  # noqa: F401
 from lsn.losses.view import View, ViewLoss
-from lsn.registries import ALL
+from lsn.config.registries import ALL
 
 # Registries of components that carry a spec (all but the datasets', whose classes take a run
 # spec's ``data.args`` and read files: they have no spec defaults, gradients or dtypes).

@@ -1,4 +1,4 @@
-"""lsn.confidence, lsn.matching.disparity_spread and lsn.metrics.sparsification: the spread
+"""lsn.pipeline.confidence, lsn.matching.disparity_spread and lsn.metrics.sparsification: the spread
 against a materialised volume, the blend, the capture of scores, predict's and fuse's
 confidence, and the sparsification curve against brute force."""
 
@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 
 import lsn
-from lsn.confidence import (AGREEMENT_SCALE, SPREAD_SCALE, blend, capture_scores,
+from lsn.pipeline.confidence import (AGREEMENT_SCALE, SPREAD_SCALE, blend, capture_scores,
                             spread_confidence)
 from lsn.matching.regression import disparity_regression, disparity_spread
 from lsn.metrics import sparsification
@@ -163,7 +163,7 @@ def test_fuse_details_carry_a_confidence(pair):  # noqa: F811
     # the module's formula, pixel by pixel, from the maps the result reports:
     # c = (c_net + w_l a_l + w_s a_s) / (1 + w_l + w_s), a = exp(-|d - m| / 2 px), at the kept
     # Lidar points and at the classical matcher's kept pixels
-    from lsn.confidence import AGREEMENT_SCALE, CLASSICAL_WEIGHT, LIDAR_WEIGHT
+    from lsn.pipeline.confidence import AGREEMENT_SCALE, CLASSICAL_WEIGHT, LIDAR_WEIGHT
 
     d = r.disparity.astype(np.float64)
     kept = np.where(r.kept_left, r.lidar_left, 0.0)

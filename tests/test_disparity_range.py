@@ -1,4 +1,4 @@
-"""The disparity range from the data (lsn.disparity_range) and its use by predict / fuse."""
+"""The disparity range from the data (lsn.pipeline.disparity_range) and its use by predict / fuse."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 import torch
 
 import lsn
-from lsn.disparity_range import (MARGIN, PAD, DisparityRange, RangeWarning, choose_range,
+from lsn.pipeline.disparity_range import (MARGIN, PAD, DisparityRange, RangeWarning, choose_range,
                                  classical_max_disparity, robust_max, using_range)
-from lsn.inference import predict
+from lsn.pipeline.inference import predict
 
 from pairs import shifted_pair
 

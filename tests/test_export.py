@@ -19,10 +19,10 @@ from shared_data import require_module
 import lsn.export as export
 import lsn.matching.regression as regression
 from lsn.build import build_filter
-from lsn.disparity_range import using_range
+from lsn.pipeline.disparity_range import using_range
 from lsn.errors import InputError
 from lsn.export import InferenceGraph, export_model
-from lsn.feedback import clean_lidar
+from lsn.filters.loop import clean_lidar
 from lsn.matching import disparity_regression
 
 pytestmark = pytest.mark.filterwarnings(r"ignore:`torch\.jit\.\w+` is deprecated")

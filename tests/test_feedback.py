@@ -11,7 +11,7 @@ from torch import nn
 
 import lsn
 from lsn.data.synthetic import SyntheticScenes
-from lsn.feedback import FeedbackLoop, clean_lidar
+from lsn.filters.loop import FeedbackLoop, clean_lidar
 from lsn.filters import (
     FeedbackFilter,
     FilterOutput,

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 import lsn
-from lsn.baselines import nearest_fill
+from lsn.pipeline.baselines import nearest_fill
 
 # A network small enough for 2 CPU cores; its pooling windows fit a 64 x 128 working size.
 TINY = {
@@ -50,7 +50,7 @@ def test_uint8_float_and_tensor_images_agree(pair):
 
 def test_missing_right_lidar_is_derived_from_the_left(pair):
     left, right, lidar = pair
-    from lsn.inference import right_lidar_from_left
+    from lsn.pipeline.inference import right_lidar_from_left
 
     derived = right_lidar_from_left(torch.from_numpy(lidar)[None, None])[0, 0].numpy()
     a = lsn.fuse(left, right, lidar, adapt_steps=0, **KW)
@@ -257,12 +257,12 @@ def test_the_classical_partner_is_census_sgm_guided_by_the_lidar(pair):
 
 def test_kept_points_are_the_verify_pass_without_running_it_again(pair, monkeypatch):
     """The details' kept Lidar points are what the Verify phase of the feedback loop
-    (lsn.feedback.clean_lidar: a pass on the raw Lidar, then the model's filter) keeps, read
+    (lsn.filters.loop.clean_lidar: a pass on the raw Lidar, then the model's filter) keeps, read
     from the prediction that ran anyway: no second pass of the network."""
-    from lsn import feedback
+    from lsn.filters import loop as feedback
     from lsn.build import build_filter
     from lsn.factory import create_model
-    from lsn.inference import right_lidar_from_left
+    from lsn.pipeline.inference import right_lidar_from_left
 
     left, right, _ = pair
     lidar = np.zeros((64, 128), np.float32)

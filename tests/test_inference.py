@@ -1,4 +1,4 @@
-"""lsn.inputs, lsn.resize and lsn.inference: input conversion, resizing, prediction."""
+"""lsn.pipeline.inputs, lsn.pipeline.resize and lsn.pipeline.inference: input conversion, resizing, prediction."""
 
 import warnings
 
@@ -7,9 +7,9 @@ import pytest
 import torch
 
 import lsn
-from lsn.inference import predict, right_lidar_from_left
-from lsn.inputs import as_disparity, as_image
-from lsn.resize import resize_sparse_disparity
+from lsn.pipeline.inference import predict, right_lidar_from_left
+from lsn.pipeline.inputs import as_disparity, as_image
+from lsn.pipeline.resize import resize_sparse_disparity
 from model_tiny import tiny_spec
 
 TINY = tiny_spec(matching={"type": "hourglass", "max_disparity": 16, "channels": 4,
@@ -170,7 +170,7 @@ def test_predict_size_mismatch_names_the_argument(pair):
 
 def test_points_that_miss_the_images_warn_and_bad_clouds_name_the_argument():
     from lsn.data.calibration import Calibration
-    from lsn.inputs import as_points, lidar_maps_from_points
+    from lsn.pipeline.inputs import as_points, lidar_maps_from_points
 
     calib = Calibration(P_left=[[100.0, 0, 32, 0], [0, 100.0, 16, 0], [0, 0, 1, 0]],
                         P_right=[[100.0, 0, 32, -50.0], [0, 100.0, 16, 0], [0, 0, 1, 0]])
@@ -189,7 +189,7 @@ def test_points_that_miss_the_images_warn_and_bad_clouds_name_the_argument():
 
 
 def test_a_grey_view_beside_a_colour_one_is_refused():
-    from lsn.inputs import prepare_pair
+    from lsn.pipeline.inputs import prepare_pair
 
     rng = np.random.default_rng(0)
     colour = rng.integers(0, 256, (8, 12, 3), dtype=np.uint8)

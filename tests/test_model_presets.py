@@ -5,7 +5,7 @@ import torch
 
 import lsn
 from lsn.encoders import DenseResNetEncoder, NoLidarEncoder, SparseConvEncoder
-from lsn.presets import MODEL_PRESETS
+from lsn.config.presets import MODEL_PRESETS
 from model_tiny import H, W, pair, shrink_preset
 
 # exact parameter counts of the presets as built
@@ -48,7 +48,7 @@ def test_preset_builds_with_its_parameter_count(name):
         "lidarstereonet-dense-lidar": (DenseResNetEncoder, "late", "none"),
         "lidarstereonet-guided": (SparseConvEncoder, "late", "gaussian"),
         "lidarstereonet-hint-plane": (SparseConvEncoder, "late", "hint_plane"),
-        "lidarstereonet-lite": (SparseConvEncoder, "late", lsn.model_presets.LITE_GUIDANCE),
+        "lidarstereonet-lite": (SparseConvEncoder, "late", lsn.config.models.LITE_GUIDANCE),
     }.get(name, (SparseConvEncoder, "late", "none"))
     assert (type(lidar), model.fusion, head.guidance) == kinds
     if name != "lidarstereonet-lite":

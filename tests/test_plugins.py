@@ -15,7 +15,7 @@ import torch
 
 import lsn
 from lsn.cli import main
-from lsn.registry import PluginError
+from lsn.config.registry import PluginError
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "plugin" / "lsn_tiny"
 

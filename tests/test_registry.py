@@ -5,8 +5,8 @@ from typing import Literal
 import pytest
 
 import lsn
-from lsn.registry import Registry, RegistryError, UnknownComponentError
-from lsn.spec import Spec
+from lsn.config.registry import Registry, RegistryError, UnknownComponentError
+from lsn.config.spec import Spec
 
 
 def make_registry() -> Registry:

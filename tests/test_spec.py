@@ -7,7 +7,7 @@ import pytest
 
 import lsn
 from lsn.build import filter_spec, loss_spec, model_spec
-from lsn.spec import SpecError, json_schema
+from lsn.config.spec import SpecError, json_schema
 
 
 def test_misspelt_field_names_field_and_path():
@@ -110,7 +110,7 @@ def test_json_schema_lists_registered_components():
 @pytest.mark.parametrize("path", sorted((Path(__file__).resolve().parents[1] / "lsn" / "specs")
                                         .glob("*.json")), ids=lambda p: p.stem)
 def test_every_shipped_run_spec_validates(path):
-    from lsn.run_spec import run_spec
+    from lsn.training.run_spec import run_spec
 
     spec = run_spec(path)
     assert spec.train.steps > 0 and spec.model.matching.max_disparity % 16 == 0

@@ -61,8 +61,8 @@ from torch import Tensor
 from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs, search_range
 from lsn.errors import InputError
 from lsn.io import as_map
-from lsn.registries import CLASSICAL
-from lsn.spec import Spec, validate
+from lsn.config.registries import CLASSICAL
+from lsn.config.spec import Spec, validate
 
 INT16_MAX = 32767
 BLOCK = 64

@@ -48,8 +48,8 @@ from scipy import ndimage
 
 from lsn.classical.base import ClassicalDisparity, disagreement, pair_inputs, search_range
 from lsn.errors import InputError
-from lsn.registries import CLASSICAL
-from lsn.spec import Spec, validate
+from lsn.config.registries import CLASSICAL
+from lsn.config.spec import Spec, validate
 
 DISP_SCALE = 16
 """OpenCV's fixed-point scale of SGBM disparities (4 fractional bits)."""

@@ -17,7 +17,7 @@ lsn demo --fast                    # a quick check: small image, few steps"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from lsn.fusion import ADAPT_SCALE, ADAPT_STEPS
+    from lsn.pipeline.fusion import ADAPT_SCALE, ADAPT_STEPS
 
     parser.add_argument("--out", default="lsn-demo",
                         help="output folder for the pictures and metrics.json (default: lsn-demo)")
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from lsn.commands.model_options import checkpoint_weights
     from lsn.demo import run_demo
-    from lsn.fusion import ADAPT_SCALE, ADAPT_STEPS
+    from lsn.pipeline.fusion import ADAPT_SCALE, ADAPT_STEPS
 
     device = apply_runtime_options(args)
     steps = args.steps if args.steps is not None else (2 if args.fast else ADAPT_STEPS)

@@ -23,7 +23,7 @@ lsn eval synthetic --arg length=50 --arg seed=1000 --arg 'size=[192,384]'  # gen
 
 def _dataset_names() -> list[str]:
     import lsn.data  # noqa: F401  (registers the datasets)
-    from lsn.registries import DATASETS
+    from lsn.config.registries import DATASETS
 
     return DATASETS.names()
 
@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def parse_dataset_args(name: str, root: str | None, pairs: list[str]) -> dict:
     """``{first parameter: root, key: value...}`` for ``DATASETS[name]`` (no root for a
     generated dataset, whose first parameter is not a folder)."""
-    from lsn.registries import DATASETS
+    from lsn.config.registries import DATASETS
 
     if name not in _dataset_names():
         raise UsageError(f"DATASET: unknown dataset {name!r}; expected one of "
@@ -86,7 +86,7 @@ def parse_dataset_args(name: str, root: str | None, pairs: list[str]) -> dict:
 def run(args: argparse.Namespace) -> int:
     from lsn.files import atomic_write_bytes
     from lsn.evaluation import evaluate_model, format_table
-    from lsn.run_spec import make_dataset
+    from lsn.training.run_spec import make_dataset
 
     check_model_options(args)
     if args.max_frames is not None and args.max_frames < 1:

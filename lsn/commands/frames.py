@@ -134,7 +134,7 @@ def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, princ
 
     from lsn.data.folder import POINT_SUFFIXES
     from lsn.data.geometry import lidar_to_disparity
-    from lsn.inference import right_lidar_from_left
+    from lsn.pipeline.inference import right_lidar_from_left
     from lsn.io import read_points
 
     left_name, right_name = (f"{where}left", f"{where}right") if where else ("LEFT", "RIGHT")

@@ -266,7 +266,7 @@ def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, fra
           failed: list[str], folder: bool):
     """:func:`lsn.fuse` on one frame; in a folder, a frame it rejects is reported, added to
     ``failed`` and skipped (None)."""
-    from lsn.fusion import fuse
+    from lsn.pipeline.fusion import fuse
 
     if loaded.scan is not None:  # a raw scan: lsn.fuse projects it with the calibration
         lidar = {"lidar_left": loaded.scan, "calibration": loaded.calibration}

@@ -18,7 +18,7 @@ def run(args: argparse.Namespace) -> int:
     import lsn
     import lsn.data  # noqa: F401  (registers the datasets)
     from lsn.data.noise import NOISE_PRESETS
-    from lsn.registries import ALL
+    from lsn.config.registries import ALL
 
     for group, registry in ALL.items():
         print(f"{group} (entry-point group {registry.group}):")

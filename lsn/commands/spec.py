@@ -21,8 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import lsn
     from lsn.build import filter_spec, loss_spec, model_spec
-    from lsn.modelspec import ModelSpec
-    from lsn.spec import json_schema
+    from lsn.config.modelspec import ModelSpec
+    from lsn.config.spec import json_schema
 
     if args.schema:
         print(json.dumps(json_schema(ModelSpec), indent=2))

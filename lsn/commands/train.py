@@ -19,7 +19,7 @@ lsn spec lidarstereonet-lite   # a model spec to put in a run spec's "model" fie
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("spec", help="a run spec: a JSON file {model, data, train} (see "
-                        "lsn/run_spec.py), or the name of one shipped in lsn/specs "
+                        "lsn/training/run_spec.py), or the name of one shipped in lsn/specs "
                         "(pretrain-lite)")
     parser.add_argument("--out", required=True,
                         help="run folder: last.pt (checkpoint), log.jsonl, run.json; an "
@@ -49,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
 
     from lsn.pretrained import save_weights
     from lsn.files import atomic_write_bytes
-    from lsn.run_spec import run_spec, shipped_spec, shipped_specs
-    from lsn.train import Trainer, TrainingDiverged
+    from lsn.training.run_spec import run_spec, shipped_spec, shipped_specs
+    from lsn.training.trainer import Trainer, TrainingDiverged
 
     if args.steps is not None and args.steps < 0:
         raise UsageError(f"--steps: expected a number of steps >= 0, got {args.steps}")

@@ -1,7 +1,7 @@
 """Learned depth-completion baselines: a sparse disparity (and an image) -> dense disparity.
 
 The comparison rows of the paper's Synthia table and noise figure (Table 5, Fig. 5), each a
-registered component of :data:`lsn.registries.COMPLETION` with its pydantic spec:
+registered component of :data:`lsn.config.registries.COMPLETION` with its pydantic spec:
 
 - ``sinet``: :class:`~lsn.completion.sinet.SINet`, the sparsity-invariant CNN of Uhrig et
   al. (3DV 2017) on the Lidar alone;
@@ -10,10 +10,10 @@ registered component of :data:`lsn.registries.COMPLETION` with its pydantic spec
 
 Every one maps ``forward(image (B, 3, H, W) in [0, 1], lidar (B, 1, H, W) px, 0 = no point,
 mask=None) -> (B, 1, H, W)`` disparity, px. Both are supervised methods: they learn from
-ground truth (:func:`lsn.completion_training.train_completion` trains them on the synthetic
+ground truth (:func:`lsn.training.completion.train_completion` trains them on the synthetic
 scenes'), unlike lsn. Importing this package registers them::
 
-    net = lsn.registries.COMPLETION.build("sinet")
+    net = lsn.config.registries.COMPLETION.build("sinet")
 """
 
 from lsn.completion import s2d, sinet  # noqa: F401

@@ -31,9 +31,9 @@ from torch import Tensor, nn
 
 from lsn.completion.base import completion_inputs
 from lsn.encoders.psm import conv_bn
-from lsn.init import init_psmnet_
-from lsn.registries import COMPLETION
-from lsn.spec import Spec
+from lsn.weight_init import init_psmnet_
+from lsn.config.registries import COMPLETION
+from lsn.config.spec import Spec
 
 STRIDE = 16
 """The encoder's total stride: inputs are padded to a multiple of it."""

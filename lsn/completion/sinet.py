@@ -29,9 +29,9 @@ from torch import Tensor, nn
 
 from lsn.completion.base import completion_inputs
 from lsn.encoders.sparse_conv import OddKernels, SparseConv2d, sparse_conv2d
-from lsn.init import init_psmnet_
-from lsn.registries import COMPLETION
-from lsn.spec import Spec
+from lsn.weight_init import init_psmnet_
+from lsn.config.registries import COMPLETION
+from lsn.config.spec import Spec
 
 
 class SINetSpec(Spec):

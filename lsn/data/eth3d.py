@@ -10,7 +10,7 @@ truth ``disp0GT.pfm`` (``disp0.pfm`` in some copies) with ``inf`` where unknown,
 from __future__ import annotations
 
 from lsn.data.middlebury import Middlebury
-from lsn.registries import DATASETS
+from lsn.config.registries import DATASETS
 
 
 @DATASETS.register_as("eth3d")

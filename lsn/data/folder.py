@@ -34,7 +34,7 @@ from lsn.data.kitti_constants import KITTI_LINES
 from lsn.data.sample import Sample, StereoDataset, make_sample, no_frames_error
 from lsn.errors import InputError
 from lsn.io import read_disparity_png, read_image, read_pfm, read_points
-from lsn.registries import DATASETS
+from lsn.config.registries import DATASETS
 
 PathLike = str | os.PathLike
 

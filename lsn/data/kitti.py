@@ -28,7 +28,7 @@ from lsn.data.kitti_constants import KITTI_BASELINE, KITTI_FOCAL_BY_WIDTH, KITTI
 from lsn.data.sample import Sample, StereoDataset, make_sample, no_frames_error
 from lsn.errors import InputError
 from lsn.io import read_depth_png, read_disparity_png, read_image, read_points
-from lsn.registries import DATASETS
+from lsn.config.registries import DATASETS
 
 PathLike = str | os.PathLike
 Transform = Callable[[Sample], Sample]

@@ -27,8 +27,9 @@ import torch
 from lsn.data.calibration import Calibration
 from lsn.data.geometry import check_size, splat_index
 from lsn.data.kitti_constants import HDL64_AZIMUTH_STEP, HDL64_ELEVATION, KITTI_LINES
-from lsn.data.lidar_points import LeftCamera, LidarPoints, as_map, visible
+from lsn.data.lidar_points import LeftCamera, LidarPoints, visible
 from lsn.errors import InputError
+from lsn.io import as_map
 
 
 # -- sampling patterns --------------------------------------------------------------------------

@@ -22,7 +22,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from lsn.data.calibration import Calibration
-from lsn.data.lidar_points import LeftCamera, LidarPoints, as_map, visible, wrong_points
+from lsn.data.lidar_points import LeftCamera, LidarPoints, visible, wrong_points
+from lsn.io import as_map
 from lsn.errors import InputError
 
 

@@ -23,6 +23,7 @@ import torch
 from lsn.data.calibration import Calibration
 from lsn.data.geometry import splat
 from lsn.errors import InputError, InputTypeError
+from lsn.io import as_map
 
 
 @dataclass(frozen=True)
@@ -78,17 +79,6 @@ class LidarPoints:
         disparity = splat(torch.from_numpy(self.disparity), torch.from_numpy(rows),
                           torch.from_numpy(cols), size)
         return disparity.numpy().astype(np.float32)
-
-
-def as_map(x: Any, name: str) -> np.ndarray:
-    """An ``(H, W)`` or ``(1, H, W)`` map (array or tensor) as an (H, W) float64 array; a
-    ValueError naming ``name`` for any other shape."""
-    array = np.asarray(x.detach().cpu() if hasattr(x, "detach") else x, dtype=np.float64)
-    if array.ndim == 3 and array.shape[0] == 1:
-        array = array[0]
-    if array.ndim != 2:
-        raise InputError(f"{name}: expected an (H, W) or (1, H, W) map, got shape {array.shape}")
-    return array
 
 
 def wrong_points(points: LidarPoints, truth: np.ndarray, tolerance: float) -> np.ndarray:

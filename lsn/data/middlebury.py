@@ -23,7 +23,7 @@ from lsn.data.calibration import Calibration
 from lsn.data.sample import Sample, StereoDataset, make_sample, no_frames_error
 from lsn.errors import InputError
 from lsn.io import read_image, read_pfm
-from lsn.registries import DATASETS
+from lsn.config.registries import DATASETS
 
 PathLike = str | os.PathLike
 

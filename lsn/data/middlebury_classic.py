@@ -46,7 +46,7 @@ from lsn.data.middlebury import NON_OCCLUDED
 from lsn.data.sample import Sample, StereoDataset, make_sample, no_frames_error
 from lsn.errors import InputError
 from lsn.io import read_image, read_raw_image
-from lsn.registries import DATASETS
+from lsn.config.registries import DATASETS
 
 PathLike = str | os.PathLike
 

@@ -41,10 +41,11 @@ from lsn.data.kitti_constants import HDL64_AZIMUTH_STEP, KITTI_LIDAR_OFFSET, KIT
 from lsn.data.lidar_beams import random_pattern, sample_lidar, scan_pattern
 from lsn.data.lidar_errors import (gaussian_noise, misalign, random_outliers,
                                    reflective_returns, rolling_shutter)
-from lsn.data.lidar_points import LidarPoints, as_map, wrong_points
+from lsn.data.lidar_points import LidarPoints, wrong_points
+from lsn.io import as_map
 from lsn.errors import InputError
-from lsn.presets import Presets
-from lsn.spec import Options, Spec, SpecError, validate
+from lsn.config.presets import Presets
+from lsn.config.spec import Options, Spec, SpecError, validate
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,7 @@ from lsn.data.noise import lidar_maps, lidar_noise_spec, simulate_lidar
 from lsn.data.sample import Sample, StereoDataset
 from lsn.data.textures import PHOTOGRAPHS, texture_bank
 from lsn.errors import InputError, size_text
-from lsn.registries import DATASETS
+from lsn.config.registries import DATASETS
 
 
 # -- scene description -------------------------------------------------------------------------

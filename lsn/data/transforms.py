@@ -38,7 +38,7 @@ from lsn.data.geometry import forward_warp_disparity
 from lsn.data.sample import DISPARITY_KEYS, PROXY_KEYS, SEGMENT_KEYS, Sample
 from lsn.data.segments import superpixels
 from lsn.random_state import generator_for
-from lsn.registries import CLASSICAL
+from lsn.config.registries import CLASSICAL
 
 Transform = Callable[[Sample], Sample]
 

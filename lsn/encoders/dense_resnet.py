@@ -21,9 +21,9 @@ from pydantic import Field, PositiveInt
 from torch import Tensor, nn
 
 from lsn.encoders.psm import conv_bn, residual_stage
-from lsn.init import init_psmnet_
-from lsn.registries import ENCODERS
-from lsn.spec import Spec
+from lsn.weight_init import init_psmnet_
+from lsn.config.registries import ENCODERS
+from lsn.config.spec import Spec
 
 
 class DenseResNetSpec(Spec):

@@ -6,8 +6,8 @@ from typing import Literal
 
 from torch import Tensor, nn
 
-from lsn.registries import ENCODERS
-from lsn.spec import Spec
+from lsn.config.registries import ENCODERS
+from lsn.config.spec import Spec
 
 
 class NoLidarSpec(Spec):

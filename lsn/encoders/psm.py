@@ -26,7 +26,7 @@ PSMNet's, so PSMNet-family checkpoints load (see :mod:`lsn.pretrained`).
 the paper uses (feature maps of 64 or more) the branches are exactly PSMNet's.
 
 This file also holds the PSMNet building blocks the other components share: :func:`conv_bn`,
-:class:`BasicBlock` (the initialisation is :func:`lsn.init.init_psmnet_`).
+:class:`BasicBlock` (the initialisation is :func:`lsn.weight_init.init_psmnet_`).
 """
 
 from __future__ import annotations
@@ -39,9 +39,9 @@ from pydantic import Field, PositiveInt, field_validator
 from torch import Tensor, nn
 
 from lsn.errors import InputError, size_text
-from lsn.init import init_psmnet_
-from lsn.registries import ENCODERS
-from lsn.spec import Spec
+from lsn.weight_init import init_psmnet_
+from lsn.config.registries import ENCODERS
+from lsn.config.spec import Spec
 
 
 def conv_bn(in_channels: int, out_channels: int, kernel_size: int, stride: int = 1,

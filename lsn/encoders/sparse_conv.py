@@ -32,9 +32,9 @@ from torch import Tensor, nn
 
 from lsn.checks import check_shape
 from lsn.errors import InputError
-from lsn.init import init_psmnet_
-from lsn.registries import ENCODERS
-from lsn.spec import Spec
+from lsn.weight_init import init_psmnet_
+from lsn.config.registries import ENCODERS
+from lsn.config.spec import Spec
 
 
 def sparse_conv2d(x: Tensor, mask: Tensor, weight: Tensor, bias: Tensor | None = None,

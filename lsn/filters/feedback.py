@@ -21,8 +21,8 @@ from torch import Tensor, nn
 from lsn.checks import check_disparity_layout, check_same_size
 from lsn.errors import InputError
 from lsn.filters.base import FilterOutput, apply_masks, check_lidar_pair
-from lsn.registries import FILTERS
-from lsn.spec import Spec
+from lsn.config.registries import FILTERS
+from lsn.config.spec import Spec
 
 
 class FeedbackFilterSpec(Spec):

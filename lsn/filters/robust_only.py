@@ -11,8 +11,8 @@ from typing import Literal
 from torch import Tensor, nn
 
 from lsn.filters.base import FilterOutput, apply_masks, check_lidar_pair
-from lsn.registries import FILTERS
-from lsn.spec import Spec
+from lsn.config.registries import FILTERS
+from lsn.config.spec import Spec
 
 
 class RobustOnlySpec(Spec):

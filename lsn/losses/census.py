@@ -14,8 +14,8 @@ from lsn.checks import check_floating, check_shape, check_tensor
 from lsn.errors import InputError
 from lsn.losses.common import charbonnier, check_image_pair, masked_mean
 from lsn.losses.view import ImageLoss
-from lsn.registries import LOSSES
-from lsn.spec import Spec, validate
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Spec, validate
 
 CENSUS_BETA = 0.9 / 255
 """Softness of the census comparison, intensity units for images in [0, 1] (0.9 grey levels)."""

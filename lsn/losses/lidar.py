@@ -12,8 +12,8 @@ from lsn.checks import check_disparity_layout, check_floating, check_same_size, 
 from lsn.errors import InputError
 from lsn.losses.common import check_mask, masked_mean
 from lsn.losses.view import View, ViewLoss
-from lsn.registries import LOSSES
-from lsn.spec import Spec, validate
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Spec, validate
 
 EPSILON = 3.0
 """Default truncation ``epsilon``, pixels. The paper does not state its value; 3 px is the

@@ -23,8 +23,8 @@ from lsn.losses.plane import PlaneLossSpec, check_segments
 from lsn.losses.smoothness import SmoothnessLossSpec
 from lsn.losses.view import View, build_term
 from lsn.losses.warping import WarpingLossSpec
-from lsn.registries import LOSSES
-from lsn.spec import Component, Spec, default, validate
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Component, Spec, default, validate
 
 TERMS = ("lidar", "warping", "smoothness", "plane", "supervised", "proxy")
 """The terms of Eq. 2, in its order, and the optional supervised and proxy terms (not the

@@ -8,8 +8,8 @@ from torch import Tensor
 
 from lsn.losses.common import charbonnier, check_image_pair, masked_mean
 from lsn.losses.view import ImageLoss
-from lsn.registries import LOSSES
-from lsn.spec import Spec
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Spec
 
 
 def photometric_loss(image: Tensor, warped: Tensor, mask: Tensor | None = None) -> Tensor:

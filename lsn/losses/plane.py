@@ -30,8 +30,8 @@ from torch import Tensor
 from lsn.checks import check_floating, check_same_size, check_shape, check_tensor
 from lsn.errors import InputError, InputTypeError
 from lsn.losses.view import View, ViewLoss
-from lsn.registries import LOSSES
-from lsn.spec import Spec, validate
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Spec, validate
 
 DEGENERATE = 1e-12
 """A segment whose spread along its minor axis is below ``DEGENERATE`` times its total spread

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from lsn.losses.lidarstereonet import LidarStereoNetLossSpec
 from lsn.losses.plane import PlaneLossSpec
-from lsn.presets import LOSS_PRESETS
+from lsn.config.presets import LOSS_PRESETS
 
 
 @LOSS_PRESETS.register

@@ -10,8 +10,8 @@ from torch import Tensor
 
 from lsn.checks import check_floating, check_same_size, check_shape
 from lsn.losses.view import View, ViewLoss
-from lsn.registries import LOSSES
-from lsn.spec import Spec, validate
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Spec, validate
 
 
 def _first(x: Tensor) -> tuple[Tensor, Tensor]:

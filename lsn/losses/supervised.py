@@ -14,8 +14,8 @@ from torch import Tensor
 
 from lsn.losses.common import masked_mean
 from lsn.losses.view import View, ViewLoss
-from lsn.registries import LOSSES
-from lsn.spec import Spec
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Spec
 
 
 class SupervisedLossSpec(Spec):

@@ -29,7 +29,7 @@ import torch
 from torch import Tensor, nn
 
 from lsn.errors import InputTypeError
-from lsn.registries import LOSSES
+from lsn.config.registries import LOSSES
 from lsn.warp import consistency_mask, warp
 
 Side = Literal["left", "right"]

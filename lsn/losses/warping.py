@@ -14,8 +14,8 @@ from lsn.losses.common import check_image_pair
 from lsn.losses.gradient import GradientLossSpec
 from lsn.losses.photometric import PhotometricLossSpec
 from lsn.losses.view import ImageLoss, View, build_term
-from lsn.registries import LOSSES
-from lsn.spec import Component, Spec, default, validate
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Component, Spec, default, validate
 
 PARTS = ("photometric", "census", "gradient")
 """The warping loss's terms, in the order of Eq. 3."""

@@ -24,16 +24,16 @@ from torch import Tensor, nn
 
 from lsn.checks import check_shape
 from lsn.errors import InputError
-from lsn.init import init_psmnet_
+from lsn.weight_init import init_psmnet_
 from lsn.matching.cost_volume import concat_volume, concat_volume_conv
 from lsn.matching.guidance import (GUIDANCE_MODES, Guidance, gaussian_modulation, hint_plane,
                                    pool_hints)
 from lsn.matching.layers import Conv3d, conv_bn_3d, deconv_bn_3d
 from lsn.matching.recompute import recompute
 from lsn.matching.regression import DisparityRegression
-from lsn.registries import MATCHING
+from lsn.config.registries import MATCHING
 from lsn.sides import Side
-from lsn.spec import Spec
+from lsn.config.spec import Spec
 
 STRIDE = 4
 """Resolution of the features and of the volume relative to the image (1/4)."""
@@ -144,7 +144,7 @@ class HourglassHead(nn.Module):
 
         Settable on a built (or trained) head, to a positive multiple of 16: no weight
         depends on D (the 3D convolutions slide along the disparity axis), so a head
-        trained with one range runs with another (:func:`lsn.disparity_range.choose_range`
+        trained with one range runs with another (:func:`lsn.pipeline.disparity_range.choose_range`
         picks it from the data).
         """
         return self.regression.max_disparity

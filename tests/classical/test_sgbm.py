@@ -11,11 +11,11 @@ from scipy import ndimage
 from skimage import data as skimage_data
 
 import lsn
-from lsn.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
+from lsn.pipeline.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
 from lsn.classical import SGBM, ClassicalDisparity, SGBMSpec, both_views, sgbm_pair
 from lsn.classical.sgbm import sgbm
-from lsn.registries import CLASSICAL
-from lsn.spec import SpecError
+from lsn.config.registries import CLASSICAL
+from lsn.config.spec import SpecError
 
 H, W = 64, 160
 

@@ -17,7 +17,7 @@ from lsn.io import write_image
 from lsn.model import LidarStereoNet
 from shared_data import require_shared_data
 
-# A network small enough for a test on 2 CPU cores (see lsn/model_presets.py for the real one).
+# A network small enough for a test on 2 CPU cores (see lsn/config/models.py for the real one).
 TINY = {
     "image_encoder": {"type": "psm", "channels": 8, "width": 4, "blocks": [1, 1, 1, 1],
                       "pool_sizes": [8, 4, 2, 1]},

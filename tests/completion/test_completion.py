@@ -1,5 +1,5 @@
 """The depth-completion baselines (lsn.completion) and their supervised training
-(lsn.completion_training)."""
+(lsn.training.completion)."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import lsn.completion  # noqa: F401  (registers the networks)
 from lsn.checkpoint import CheckpointError
 from lsn.completion import S2D, SINet
 from lsn.completion.s2d import unpool
-from lsn.completion_training import (CHECKPOINT, batch_of_step, build_completion,
+from lsn.training.completion import (CHECKPOINT, batch_of_step, build_completion,
                                      completion_loss, read_completion_checkpoint,
                                      train_completion, training_frames)
 from lsn.errors import InputError
-from lsn.registries import ALL, COMPLETION
-from lsn.spec import SpecError
+from lsn.config.registries import ALL, COMPLETION
+from lsn.config.spec import SpecError
 
 TINY = {"sinet": {"channels": 3, "kernels": (3, 3)}, "s2d": {"width": 2}}
 

@@ -10,8 +10,8 @@ from lsn.data.eth3d import ETH3D
 from lsn.data.kitti import Kitti2012
 from lsn.data.middlebury_classic import MiddleburyClassic
 from lsn.io import write_disparity_png, write_image, write_pfm
-from lsn.registries import DATASETS
-from lsn.run_spec import make_dataset
+from lsn.config.registries import DATASETS
+from lsn.training.run_spec import make_dataset
 from lsn.warp import warp
 from shared_data import DATA, needs_shared_data
 

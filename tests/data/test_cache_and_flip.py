@@ -96,7 +96,7 @@ def test_superpixels_are_cached_per_view(tmp_path):
 
 
 def test_run_spec_cache_dir_holds_both(tmp_path):
-    from lsn.run_spec import DataSpec
+    from lsn.training.run_spec import DataSpec
 
     spec = DataSpec(args={"length": 1, "size": [48, 96], "max_disparity": 16}, proxy=16,
                     superpixels=10, crop=None, augment=False, cache_dir=str(tmp_path))

@@ -8,7 +8,7 @@ import torch
 from lsn.data import Interleave
 from lsn.data.synthetic import SyntheticScenes
 from lsn.random_state import item_generator
-from lsn.run_spec import run_spec
+from lsn.training.run_spec import run_spec
 
 
 def scenes(length, seed):

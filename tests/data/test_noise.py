@@ -7,7 +7,7 @@ from lidar_scene import TOL, H, W, assert_labels_are_the_truth, camera, scene_ma
 from lsn.data.kitti_constants import KITTI_LIDAR_OFFSET
 from lsn.data.noise import (NOISE_PRESETS, LidarNoiseSpec, lidar_maps, lidar_noise_spec,
                             simulate_lidar, simulate_lidar_map)
-from lsn.spec import SpecError
+from lsn.config.spec import SpecError
 
 
 @pytest.fixture

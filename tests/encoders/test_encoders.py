@@ -8,7 +8,7 @@ from torch.autograd import gradcheck
 from lsn.encoders import (DenseResNetEncoder, NoLidarEncoder, PSMEncoder, SparseConv2d,
                           SparseConvEncoder, sparse_conv2d)
 from lsn.encoders.sparse_conv import SparseConvSpec
-from lsn.spec import SpecError
+from lsn.config.spec import SpecError
 
 
 def n_params(module: torch.nn.Module) -> int:
@@ -59,7 +59,7 @@ def test_psm_pooling_of_one_value_in_training_is_a_clear_error():
 def test_psm_spec_rejects_bad_fields(field, value):
     with pytest.raises(SpecError, match=field):
         from lsn.encoders.psm import PSMEncoderSpec
-        from lsn.spec import validate
+        from lsn.config.spec import validate
         validate(PSMEncoderSpec, {field: value}, "encoder")
 
 

@@ -14,7 +14,7 @@ from types import ModuleType
 import pytest
 
 from lsn.ablation import LABELS, METRICS, Row, row_key, row_spec
-from lsn.train import TrainOptions
+from lsn.training.trainer import TrainOptions
 from shared_data import needs_shared_data
 
 TESTS = Path(__file__).resolve().parents[1]

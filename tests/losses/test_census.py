@@ -6,7 +6,7 @@ import torch
 
 import lsn
 from lsn.losses import CensusLoss, census_loss, census_offsets, census_transform
-from lsn.spec import SpecError
+from lsn.config.spec import SpecError
 from lsn.warp import warp
 
 from losses_synthetic import erode

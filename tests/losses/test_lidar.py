@@ -6,7 +6,7 @@ import torch
 
 import lsn
 from lsn.losses import LidarLoss, View, lidar_loss, truncated_l2
-from lsn.spec import SpecError
+from lsn.config.spec import SpecError
 
 
 def lidar_reference(disparity, lidar, mask, epsilon, l1=False):

@@ -11,9 +11,9 @@ import lsn
 from lsn.losses import (LidarStereoNetLoss, LidarStereoNetLossSpec, LossOutput,
                         ViewLoss, lidar_loss, photometric_loss, plane_fit, plane_loss,
                         smoothness_loss)
-from lsn.modelspec import ModelSpec
-from lsn.registries import LOSSES
-from lsn.spec import Spec, SpecError
+from lsn.config.modelspec import ModelSpec
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Spec, SpecError
 from lsn.warp import warp
 
 from losses_synthetic import make_pair

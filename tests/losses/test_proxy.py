@@ -146,7 +146,7 @@ def test_total_loss_checks_the_proxy_maps(pair):
 
 
 def test_the_trainer_passes_the_proxy_maps():
-    from lsn.train import Trainer
+    from lsn.training.trainer import Trainer
     from model_tiny import H, W, pair, tiny_spec
 
     t = Trainer(tiny_spec(loss={"type": "lidarstereonet", "plane": None, "proxy": "proxy"}),
@@ -236,7 +236,7 @@ def test_census_sgm_proxies_are_guided_by_the_sample_lidar():
 
 def test_a_run_spec_names_the_proxies_matcher():
     from lsn.classical.census_sgm import CensusSGM
-    from lsn.run_spec import DataSpec
+    from lsn.training.run_spec import DataSpec
 
     spec = DataSpec(proxy=32, proxy_matcher={"type": "census-sgm", "paths": 8},
                     args={"length": 1, "size": [32, 64]}, superpixels=None, crop=None,

@@ -10,7 +10,7 @@ import torch
 
 import lsn
 from lsn.losses import ImageLoss, LidarStereoNetLoss, ViewLoss
-from lsn.registries import LOSSES
+from lsn.config.registries import LOSSES
 
 BUILT_IN = [n for n in LOSSES.names() if LOSSES.describe(n).startswith("built-in")
             and LOSSES.get(n).component.__module__.startswith("lsn.losses.")]

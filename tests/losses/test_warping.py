@@ -8,8 +8,8 @@ import torch
 import lsn
 from lsn.losses import (ImageLoss, View, WarpingLoss, census_loss, gradient_loss,
                         photometric_loss)
-from lsn.registries import LOSSES
-from lsn.spec import Spec, SpecError
+from lsn.config.registries import LOSSES
+from lsn.config.spec import Spec, SpecError
 from lsn.warp import warp
 
 

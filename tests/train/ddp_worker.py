@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from train_helpers import SIZE, tiny_model  # noqa: E402
 
 from lsn.data.synthetic import SyntheticScenes  # noqa: E402
-from lsn.train import Trainer, TrainOptions  # noqa: E402
+from lsn.training.trainer import Trainer, TrainOptions  # noqa: E402
 
 
 class Seen(SyntheticScenes):

@@ -15,7 +15,7 @@ from train_helpers import SIZE, assert_same_tensors, tiny_model
 
 from lsn.data.synthetic import SyntheticScenes
 from lsn.data.transforms import Compose, PhotometricAugment, RandomCrop
-from lsn.train import Trainer, TrainOptions
+from lsn.training.trainer import Trainer, TrainOptions
 
 
 @pytest.fixture(scope="module")

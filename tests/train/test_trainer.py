@@ -24,7 +24,7 @@ from lsn.build import build_model, model_spec
 from lsn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from lsn.cli import main
 from lsn.data.synthetic import SyntheticScenes
-from lsn.train import Trainer, TrainingDiverged, TrainOptions
+from lsn.training.trainer import Trainer, TrainingDiverged, TrainOptions
 
 
 
@@ -369,7 +369,7 @@ def test_unknown_spec_name(tmp_path, capsys):
                                   "pretrain-lite-real", "pretrain-lite-kitti",
                                   "pretrain-lite-kitti-160"])
 def test_the_shipped_run_specs_are_valid(name):
-    from lsn.run_spec import run_spec, shipped_spec, shipped_specs
+    from lsn.training.run_spec import run_spec, shipped_spec, shipped_specs
 
     assert name in shipped_specs()
     spec = run_spec(shipped_spec(name))
@@ -383,7 +383,7 @@ def test_the_shipped_run_specs_are_valid(name):
 
 
 def test_a_run_spec_changes_its_base_field_by_field(tmp_path):
-    from lsn.run_spec import run_spec, shipped_spec
+    from lsn.training.run_spec import run_spec, shipped_spec
 
     base = run_spec(shipped_spec("pretrain-lite-kitti"))
     path = tmp_path / "child.json"
@@ -410,8 +410,8 @@ def test_a_run_spec_changes_its_base_field_by_field(tmp_path):
     ("loop.json", ["run.base", "its own base"]),
 ])
 def test_a_bad_base_is_named(tmp_path, base, needles):
-    from lsn.run_spec import run_spec
-    from lsn.spec import SpecError
+    from lsn.training.run_spec import run_spec
+    from lsn.config.spec import SpecError
 
     (tmp_path / "loop.json").write_text(json.dumps({"base": "loop.json"}))
     path = tmp_path / "child.json"

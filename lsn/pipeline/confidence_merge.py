@@ -12,11 +12,11 @@ and averaged over it. So each pixel takes
 
 1. the classical disparity where it is valid, its confidence at least ``min_confidence``
    and its matching cost no higher than the network's, or the network is unsure of itself
-   (its own confidence c_net, :mod:`lsn.confidence`, below :data:`MIN_NETWORK_CONFIDENCE`);
+   (its own confidence c_net, :mod:`lsn.pipeline.confidence`, below :data:`MIN_NETWORK_CONFIDENCE`);
 2. else, where the classical disparity is valid, the network's;
 3. where it is not (occlusions, texture-less surfaces): the network's when it has a Lidar to
    go by and is sure of itself (c_net at least :data:`MIN_NETWORK_CONFIDENCE`), else the
-   classical background fill (:func:`lsn.baselines.fill_holes`); without a Lidar
+   classical background fill (:func:`lsn.pipeline.baselines.fill_holes`); without a Lidar
    (``fill_holes=True``, what :func:`lsn.fuse` does then) the fill everywhere there, which
    beat the Lidar-less network (mean bad-3 0.058 against 0.075).
 
@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from lsn import baselines
+from lsn.pipeline import baselines
 from lsn.classical.base import ClassicalDisparity
 from lsn.errors import InputError
 
@@ -50,7 +50,7 @@ WINDOW = 7
 """Side of the neighbourhood of the matching cost, px."""
 
 MIN_NETWORK_CONFIDENCE = 0.1
-"""Least c_net (:mod:`lsn.confidence`: exp(-sigma / 2), sigma the spread of the network's
+"""Least c_net (:mod:`lsn.pipeline.confidence`: exp(-sigma / 2), sigma the spread of the network's
 distribution, px) at which the network's disparity stands in a classical hole; below it the
 background fill does (a spread above ~4.6 px)."""
 

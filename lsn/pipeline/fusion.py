@@ -28,22 +28,22 @@ from torch.utils.data import Dataset
 
 from lsn.build import build_filter
 from lsn.classical.base import ClassicalDisparity, match
-from lsn.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_scores,
+from lsn.pipeline.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_scores,
                             network_confidence)
-from lsn.confidence_merge import confidence_merge
-from lsn.disparity_range import DisparityRange, round_up16, using_range
+from lsn.pipeline.confidence_merge import confidence_merge
+from lsn.pipeline.disparity_range import DisparityRange, round_up16, using_range
 from lsn.errors import InputError
 from lsn.factory import create_model
-from lsn.inference import default_device, predict, right_lidar_from_left, working_range
-from lsn.inputs import as_disparity, as_image, lidar_maps_from_points, prepare_pair
-from lsn.resize import resize_map, resize_nearest, upsample_disparity
+from lsn.pipeline.inference import default_device, predict, right_lidar_from_left, working_range
+from lsn.pipeline.inputs import as_disparity, as_image, lidar_maps_from_points, prepare_pair
+from lsn.pipeline.resize import resize_map, resize_nearest, upsample_disparity
 from lsn.io import to_uint8
 from lsn.data.segments import superpixels
 from lsn.random_state import seeded
-from lsn.registries import CLASSICAL
+from lsn.config.registries import CLASSICAL
 
 if TYPE_CHECKING:
-    from lsn.train import Trainer
+    from lsn.training.trainer import Trainer
 
 ADAPT_STEPS = 0
 """Default adaptation steps of :func:`fuse`: none. Measured on the real validation scenes
@@ -89,12 +89,12 @@ class FuseResult:
 
     Attributes:
         disparity: (H, W) float32 dense left disparity: the merge.
-        confidence: (H, W) float32 in [0, 1], of ``disparity`` (:mod:`lsn.confidence`:
+        confidence: (H, W) float32 in [0, 1], of ``disparity`` (:mod:`lsn.pipeline.confidence`:
             the network's spread, blended with the agreement of the kept Lidar points and
             of the pixels the classical matcher kept).
         network: (H, W) float32, the network's own disparity before the merge.
         network_confidence: (H, W) float32 in [0, 1], the network's own confidence c_net
-            (the spread of its distribution alone, :mod:`lsn.confidence`).
+            (the spread of its distribution alone, :mod:`lsn.pipeline.confidence`).
         lidar_left: (H, W) float32, the Lidar in the left view (0 = no point; projected
             from the scan with ``calibration``); None without Lidar.
         kept_left: (H, W) bool, the Lidar points the Verify test keeps (the model's
@@ -104,8 +104,8 @@ class FuseResult:
         classical: the classical matcher's result (H, W) (resized by the nearest pixel
             from the working scale), or None when off.
         source: (H, W) uint8, what each pixel of the merge took
-            (:data:`lsn.confidence_merge.NETWORK` or ``CLASSICAL``).
-        range: the disparity range the network ran with (:mod:`lsn.disparity_range`).
+            (:data:`lsn.pipeline.confidence_merge.NETWORK` or ``CLASSICAL``).
+        range: the disparity range the network ran with (:mod:`lsn.pipeline.disparity_range`).
         records: the adaptation's per-step log records (loss terms, kept/removed counts).
     """
 
@@ -133,16 +133,16 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
 
     The pipeline (each step measured on the real validation scenes, ``docs/accuracy.md``):
 
-    1. the disparity range from the data (:func:`lsn.disparity_range.choose_range`: the
+    1. the disparity range from the data (:func:`lsn.pipeline.disparity_range.choose_range`: the
        Lidar's robust maximum, or SGBM's without a Lidar; nothing is clipped silently);
     2. the classical matcher on the pair (census + SGM, :mod:`lsn.classical.census_sgm`,
        its cost guided by the Lidar, both views left-right checked);
     3. the network (the shipped lite weights) on the pair and the Lidar; without a Lidar it
        takes the classical disparities as its hints instead;
-    4. the confidence-aware merge (:func:`lsn.confidence_merge.confidence_merge`): the
+    4. the confidence-aware merge (:func:`lsn.pipeline.confidence_merge.confidence_merge`): the
        classical disparity where it is valid and explains the images better than the
        network, the network elsewhere where it is valid; where it is not, the network when
-       there is a Lidar and the network is sure of itself (:mod:`lsn.confidence`), else the
+       there is a Lidar and the network is sure of itself (:mod:`lsn.pipeline.confidence`), else the
        classical background fill.
 
     The caller's random state (Python, NumPy, torch, CUDA) is left as it was.
@@ -316,7 +316,7 @@ def _classical_at(found: ClassicalDisparity, size: tuple[int, int]) -> Classical
 def adaptation(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
                lidar_right: Any = None, *, steps: int, scale: float = ADAPT_SCALE, lr: float = LR,
                progress: bool = True, seed: int = 0) -> Trainer:
-    """The :class:`~lsn.train.Trainer` that adapts ``net`` to one pair (what :func:`fuse`
+    """The :class:`~lsn.training.trainer.Trainer` that adapts ``net`` to one pair (what :func:`fuse`
     runs for ``adapt_steps`` steps): the pair at ``scale`` with its SLIC superpixels as a
     one-item dataset, the feedback loop and the model's loss, Adam at ``lr``, no ground
     truth, no checkpoint files. ``trainer.fit(n)`` trains up to step ``n``; ``trainer.net``
@@ -324,7 +324,7 @@ def adaptation(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = No
 
     Args: as :func:`fuse`; ``net`` a network (:func:`lsn.create_model`).
     """
-    from lsn.train import Trainer, TrainOptions
+    from lsn.training.trainer import Trainer, TrainOptions
 
     images, lidars, _ = _inputs(left, right, lidar_left, lidar_right, scale)
     sample = {"left": images[0][0], "right": images[1][0]}
@@ -339,7 +339,7 @@ def adaptation(net: torch.nn.Module, left: Any, right: Any, lidar_left: Any = No
 
 def _inputs(left: Any, right: Any, lidar_left: Any, lidar_right: Any,
             scale: float) -> tuple[list[Tensor], list[Tensor | None], tuple[int, int]]:
-    """:func:`lsn.inputs.prepare_pair` with the right Lidar derived when missing, and no
+    """:func:`lsn.pipeline.inputs.prepare_pair` with the right Lidar derived when missing, and no
     Lidar at all for an empty scan."""
     images, lidars, size = prepare_pair(left, right, lidar_left, lidar_right, scale)
     if lidars[0] is not None and not bool((lidars[0] > 0).any()):

@@ -61,10 +61,10 @@ from lsn.checkpoint import (
 )
 from lsn.files import atomic_write_bytes
 from lsn.pretrained import load_weights, read_weights
-from lsn.feedback import FeedbackLoop, FeedbackStep
+from lsn.filters.loop import FeedbackLoop, FeedbackStep
 from lsn.progress import progress
 from lsn.random_state import derive_seeds, item_generator, seeded
-from lsn.spec import Options
+from lsn.config.spec import Options
 
 
 class TrainOptions(Options):

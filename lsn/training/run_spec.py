@@ -10,9 +10,9 @@ file, relative to this one), and the other fields change it, dictionaries merged
 
     {"base": "pretrain-lite-kitti", "model": {"matching": {"max_disparity": 160}}}
 
-``model`` is a preset name or a full model spec; ``data.dataset`` one of :data:`lsn.registries.DATASETS`,
+``model`` is a preset name or a full model spec; ``data.dataset`` one of :data:`lsn.config.registries.DATASETS`,
 whose keyword arguments go in ``data.args`` (dataset roots included); ``train`` the
-:class:`~lsn.train.TrainOptions`. The training transforms are built from ``data``:
+:class:`~lsn.training.trainer.TrainOptions`. The training transforms are built from ``data``:
 proxy labels and superpixels on the full frame (cached), then a random flip, a random crop,
 then photometric augmentation.
 """
@@ -32,11 +32,11 @@ from lsn.data.interleave import Interleave
 from lsn.data.transforms import (ClassicalProxy, Compose, PhotometricAugment, RandomCrop,
                                  RandomFlip, Superpixels)
 from lsn.errors import InputError
-from lsn.modelspec import ModelSpec
-from lsn.registries import CLASSICAL, DATASETS
-from lsn.registry import unknown_message
-from lsn.spec import Options, SpecError, read_json, validate
-from lsn.train import TrainOptions
+from lsn.config.modelspec import ModelSpec
+from lsn.config.registries import CLASSICAL, DATASETS
+from lsn.config.registry import unknown_message
+from lsn.config.spec import Options, SpecError, read_json, validate
+from lsn.training.trainer import TrainOptions
 
 
 
@@ -48,7 +48,7 @@ def _known_dataset(value: str) -> str:
 
 
 DatasetName = Annotated[str, AfterValidator(_known_dataset)]
-"""The name of a registered dataset (:data:`lsn.registries.DATASETS`)."""
+"""The name of a registered dataset (:data:`lsn.config.registries.DATASETS`)."""
 
 
 class PartSpec(Options):
@@ -120,7 +120,7 @@ class DataSpec(Options):
 
 
 def make_dataset(name: str, args: dict[str, Any], transform=None):
-    """The dataset ``name`` of :data:`lsn.registries.DATASETS` made with ``**args`` and
+    """The dataset ``name`` of :data:`lsn.config.registries.DATASETS` made with ``**args`` and
     ``transform``, with errors that name the argument."""
     if name not in DATASETS:
         raise SpecError(unknown_message("dataset", name, DATASETS.names()))
@@ -151,7 +151,7 @@ class RunSpec(Options):
         return model_spec(value) if isinstance(value, str) else value
 
 
-SPECS = Path(__file__).resolve().parent / "specs"
+SPECS = Path(__file__).resolve().parent.parent / "specs"
 """Where the shipped run specs live (``lsn train NAME``)."""
 
 

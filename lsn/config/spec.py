@@ -27,7 +27,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from lsn.errors import LsnError
-from lsn.registry import PluginError, Registry, UnknownComponentError, unknown_message
+from lsn.config.registry import PluginError, Registry, UnknownComponentError, unknown_message
 
 
 class Spec(BaseModel):

@@ -252,7 +252,7 @@ class Registry:
         parameters). The spec's fields become constructor arguments; ``context`` adds
         arguments the spec does not own (input channels fixed by the model, say).
         """
-        from lsn.spec import resolve_spec
+        from lsn.config.spec import resolve_spec
 
         if not self.specs:
             raise RegistryError(f"{self.kind}s have no specs to build from: call the class "

@@ -40,7 +40,7 @@ from lsn.errors import InputError
 from lsn.files import atomic_write_bytes
 from lsn.pretrained import load_weights
 from lsn.random_state import derive_seeds, seeded
-from lsn.registries import COMPLETION
+from lsn.config.registries import COMPLETION
 
 FORMAT = "lsn-completion-checkpoint-1"
 """The format tag of a completion network's training checkpoint (``out/last.pt``)."""
@@ -54,7 +54,7 @@ _INIT, _DATA, _BATCHES = 0, 1, 2
 
 def build_completion(spec: Any, seed: int = 0) -> nn.Module:
     """The completion network of ``spec`` (a name, dict or spec of
-    :data:`lsn.registries.COMPLETION`), its initialisation seeded from ``seed``; the caller's
+    :data:`lsn.config.registries.COMPLETION`), its initialisation seeded from ``seed``; the caller's
     generators are left as they were."""
     with seeded(derive_seeds(seed, (_INIT,))[0]):
         return COMPLETION.build(spec)
@@ -65,7 +65,7 @@ def network_name(net: nn.Module) -> str:
     spec = getattr(type(net), "Spec", None)
     fields = getattr(spec, "model_fields", {})
     if "type" not in fields:
-        raise InputError(f"net: expected a completion network of lsn.registries.COMPLETION "
+        raise InputError(f"net: expected a completion network of lsn.config.registries.COMPLETION "
                          f"({', '.join(COMPLETION.names())}), got {type(net).__name__}")
     return str(fields["type"].default)
 
@@ -149,7 +149,7 @@ def train_completion(net: nn.Module, steps: int, *, size: tuple[int, int] = (128
     """Train a completion network on the synthetic scenes' ground truth (see the module).
 
     Args:
-        net: a network of :data:`lsn.registries.COMPLETION` (:func:`build_completion`).
+        net: a network of :data:`lsn.config.registries.COMPLETION` (:func:`build_completion`).
         steps: the total number of steps (a resumed run trains the remaining ones).
         size: ``(H, W)`` of the training frames.
         seed: the frames and the batches (the initialisation is :func:`build_completion`'s).

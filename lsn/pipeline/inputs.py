@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from lsn.errors import InputError, InputTypeError, size_text
-from lsn.resize import resize_sparse_disparity, scaled_size
+from lsn.pipeline.resize import resize_sparse_disparity, scaled_size
 
 
 def _describe(x: Any) -> str:

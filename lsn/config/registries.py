@@ -1,6 +1,6 @@
 """The registries of lsn, one per component kind, and their entry-point groups."""
 
-from lsn.registry import Registry
+from lsn.config.registry import Registry
 
 ENCODERS = Registry("encoder", "lsn.encoders")
 """Image and Lidar feature encoders: ``(B, C_in, H, W) -> (B, C, H/4, W/4)``."""

@@ -13,7 +13,7 @@ from __future__ import annotations
 import inspect
 from typing import Any, Callable
 
-from lsn.registry import RegistryError, UnknownComponentError
+from lsn.config.registry import RegistryError, UnknownComponentError
 
 
 class Presets:

@@ -1,6 +1,6 @@
 """Model presets: one per row of the paper's tables that the core architecture covers.
 
-Each function returns a fresh :class:`~lsn.modelspec.ModelSpec`; ``lsn.build_model(name)``
+Each function returns a fresh :class:`~lsn.config.modelspec.ModelSpec`; ``lsn.build_model(name)``
 builds it (names are registered with ``-`` for ``_``). Rows that differ only in the loss
 (Table 5) are loss presets; the feedback-loop modes of Table 4 are model presets, since the
 mode is the model spec's ``feedback`` field.
@@ -8,8 +8,8 @@ mode is the model spec's ``feedback`` field.
 
 from __future__ import annotations
 
-from lsn.modelspec import ModelSpec
-from lsn.presets import MODEL_PRESETS
+from lsn.config.modelspec import ModelSpec
+from lsn.config.presets import MODEL_PRESETS
 
 LITE_GUIDANCE = "hint_plane"
 """The guidance of the lite preset: ``none``, ``gaussian`` or ``hint_plane`` (see

@@ -12,8 +12,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from lsn.registries import ENCODERS, FILTERS, LOSSES, MATCHING
-from lsn.spec import Component, Options, Spec, default
+from lsn.config.registries import ENCODERS, FILTERS, LOSSES, MATCHING
+from lsn.config.spec import Component, Options, Spec, default
 
 
 class FeedbackSpec(Options):

@@ -5,10 +5,10 @@ The building blocks of :func:`lsn.fuse`, ``lsn infer`` and ``lsn eval``:
 - :func:`predict`: the left-view disparity of a pair over the range the data needs,
   optionally under bfloat16 autocast and with the Lidar cleaned by a Verify pass first
   (the model spec's ``feedback.at_test`` by default);
-- :func:`working_range`: that range (:mod:`lsn.disparity_range`);
+- :func:`working_range`: that range (:mod:`lsn.pipeline.disparity_range`);
 - :func:`right_lidar_from_left`: the right Lidar map when only the left one is known.
 
-Inputs are checked at this door (:mod:`lsn.inputs`); models come from
+Inputs are checked at this door (:mod:`lsn.pipeline.inputs`); models come from
 :func:`lsn.create_model`.
 
 Example:
@@ -29,12 +29,12 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from lsn.confidence import LIDAR_WEIGHT, Scores, blend, capture_scores, network_confidence
-from lsn.disparity_range import DisparityRange, choose_range, using_range
+from lsn.pipeline.confidence import LIDAR_WEIGHT, Scores, blend, capture_scores, network_confidence
+from lsn.pipeline.disparity_range import DisparityRange, choose_range, using_range
 from lsn.errors import InputError
-from lsn.inputs import as_disparity, prepare_pair
+from lsn.pipeline.inputs import as_disparity, prepare_pair
 from lsn.io import to_uint8
-from lsn.resize import resize_map, upsample_disparity
+from lsn.pipeline.resize import resize_map, upsample_disparity
 
 __all__ = ["PredictResult", "default_device", "predict", "right_lidar_from_left", "working_range"]
 
@@ -75,11 +75,11 @@ def _model_device_dtype(net: torch.nn.Module) -> tuple[torch.device, torch.dtype
 
 def _clean(net: torch.nn.Module, left: Tensor, right: Tensor, lidar_left: Tensor,
            lidar_right: Tensor | None) -> tuple[Tensor, Tensor | None]:
-    """The Verify pass of the feedback loop at test time (:func:`lsn.feedback.clean_lidar`):
+    """The Verify pass of the feedback loop at test time (:func:`lsn.filters.loop.clean_lidar`):
     points that disagree with the network's own prediction are removed, by the model spec's
     filter (``feedback`` for a model without a spec)."""
     from lsn.build import build_filter
-    from lsn.feedback import clean_lidar
+    from lsn.filters.loop import clean_lidar
 
     spec = getattr(net, "spec", None)
     lidar_filter = build_filter(spec.filter if spec is not None else "feedback").to(left.device)
@@ -94,11 +94,11 @@ class PredictResult:
     Attributes:
         disparity: ``(1, 1, H, W)`` float32 left disparity, px of the input, on the model's
             device.
-        confidence: ``(1, 1, H, W)`` float32 in [0, 1] (:mod:`lsn.confidence`: the spread of
+        confidence: ``(1, 1, H, W)`` float32 in [0, 1] (:mod:`lsn.pipeline.confidence`: the spread of
             the network's distribution over disparities, blended with the agreement of the
             Lidar points it was given, the cleaned ones with ``clean_lidar``), bilinearly
             resized from the working scale.
-        range: the disparity range the network ran with (:mod:`lsn.disparity_range`), px of
+        range: the disparity range the network ran with (:mod:`lsn.pipeline.disparity_range`), px of
             the working scale.
     """
 
@@ -126,16 +126,16 @@ def predict(model: torch.nn.Module, left: Any, right: Any, lidar_left: Any = Non
     Args:
         model: a :class:`~lsn.model.LidarStereoNet` (:func:`lsn.create_model` gives one in
             eval mode; its mode and device are used as they are).
-        left, right: the rectified pair, anything :func:`lsn.inputs.as_image` takes, the same size.
+        left, right: the rectified pair, anything :func:`lsn.pipeline.inputs.as_image` takes, the same size.
         lidar_left, lidar_right: Lidar disparity maps in pixels (0 = no point), anything
-            :func:`lsn.inputs.as_disparity` takes, or None. A missing right map is derived from the
+            :func:`lsn.pipeline.inputs.as_disparity` takes, or None. A missing right map is derived from the
             left one (:func:`right_lidar_from_left`); no Lidar at all is pure stereo.
         scale: run the network at ``scale`` times the input size (images resized with
-            antialiasing, Lidar points moved with :func:`lsn.resize.resize_sparse_disparity`), then
+            antialiasing, Lidar points moved with :func:`lsn.pipeline.resize.resize_sparse_disparity`), then
             upsample the disparity bilinearly to the input size and multiply it by
             ``1 / scale``: much faster on a CPU (``0.5``: about 4x), coarser.
         max_disparity: the range searched, px of the input: ``"auto"`` chooses it from the
-            Lidar's range, or SGBM's without a Lidar (:func:`lsn.disparity_range.choose_range`:
+            Lidar's range, or SGBM's without a Lidar (:func:`lsn.pipeline.disparity_range.choose_range`:
             never below the network's own); a number is used as it is (a warning when the
             Lidar needs more); None keeps the network's own range.
         bf16: run under bfloat16 autocast (CPU or GPU); the output is float32 anyway.
@@ -203,7 +203,7 @@ def _confidence(scores: Scores, disparity: Tensor, lidar: Tensor | None,
 def working_range(net: torch.nn.Module, images: list[Tensor], lidars: list[Tensor | None],
                   max_disparity: int | str | None, scale: float = 1.0) -> DisparityRange:
     """The range that :func:`predict` runs ``net`` with, for inputs already at the working
-    scale (:func:`lsn.inputs.prepare_pair`); ``max_disparity`` as for :func:`predict` (a number is px
+    scale (:func:`lsn.pipeline.inputs.prepare_pair`); ``max_disparity`` as for :func:`predict` (a number is px
     of the input, so it is multiplied by ``scale``)."""
     if max_disparity is None:
         return DisparityRange(net.max_disparity, 0.0, "model", True)
