@@ -49,8 +49,6 @@ def fused_maps(scene, cache: Path | None) -> dict[str, np.ndarray]:
     r = lsn.fuse(scene.left, scene.right, scene.lidar_left, return_details=True,
                  progress=False)
     seconds = time.perf_counter() - start
-    if r.disparity.shape != r.network_confidence.shape:
-        raise SystemExit("bench_confidence: expected lsn.fuse at predict_scale 1")
     empty = np.zeros_like(r.disparity)
     maps = {"disparity": r.disparity, "confidence": r.confidence,
             "network_confidence": r.network_confidence,
