@@ -1,4 +1,5 @@
-"""``lsn demo``: the main job end to end on the real pair at half size, and what it shows:
+"""``lsn demo``: the main job end to end on the real pair at half size (and the README's full-size
+headline), and what it shows:
 the fusion beats the Lidar interpolated alone, stereo alone and every classical pipeline."""
 
 from __future__ import annotations
@@ -133,3 +134,18 @@ def test_demo_bad_options_exit_2(run_lsn, tmp_path):
     assert code == 2 and "--steps" in stderr and len(stderr.strip().splitlines()) == 1
     code, _, stderr = run_lsn("demo", "--adapt-scale", "2", "--out", str(tmp_path))
     assert code == 2 and "--adapt-scale" in stderr
+
+
+@pytest.mark.slow
+def test_the_readme_headline_at_full_size(tmp_path):
+    """The README's headline, as ``lsn demo`` prints it (full size, seed 0, no adaptation):
+    the fusion beats every other dense row on bad-3 and on EPE, and on the Lidar's own
+    pixels it has less than half the input Lidar's bad-3. About a minute on 2 cores."""
+    from lsn.demo import run_demo
+
+    rows = run_demo(tmp_path, progress=False).rows
+    dense = [row for row in rows if row not in (FUSION, "input Lidar",
+                                                 "fusion at the Lidar's pixels")]
+    for metric in ("bad3", "epe"):
+        assert all(rows[FUSION][metric] < rows[row][metric] for row in dense), (metric, rows)
+    assert rows["fusion at the Lidar's pixels"]["bad3"] < 0.5 * rows["input Lidar"]["bad3"]
