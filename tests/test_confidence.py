@@ -103,6 +103,27 @@ def test_capture_scores_keeps_the_last_regression_and_removes_its_hooks():
     assert spread.shape == (1, 1, 32, 64) and (spread >= 0).all()
     assert all(not m._forward_hooks for m in net.modules())
     assert out.left.shape == (1, 1, 32, 64)
+    # the spread came from the regression's own pass, and is the one computed afresh
+    assert scores.computed is not None
+    torch.testing.assert_close(spread, disparity_spread(scores.cost, scores.size,
+                                                        scores.max_disparity), rtol=0, atol=0)
+    from lsn.matching.regression import DisparityRegression
+
+    assert all(not m.keep_spread and m.spread is None for m in net.modules()
+               if isinstance(m, DisparityRegression))
+    # with gradients (training, adaptation) nothing is computed beside the disparity
+    with capture_scores(net) as scores:
+        net(left, right)
+    assert scores.computed is None and scores.spread().shape == (1, 1, 32, 64)
+
+
+def test_disparity_and_spread_in_one_pass_are_the_two_functions():
+    from lsn.matching.regression import disparity_and_spread
+
+    cost = torch.randn(2, 1, 5, 7, 6, dtype=torch.float64) * 3
+    disparity, spread = disparity_and_spread(cost, (20, 28), 24)
+    assert torch.equal(disparity, disparity_regression(cost, (20, 28), 24))
+    assert torch.equal(spread, disparity_spread(cost, (20, 28), 24))
 
 
 def test_capture_scores_needs_a_soft_argmin():

@@ -79,7 +79,18 @@ def _mean(p: Tensor, values: Tensor) -> Tensor:
 
 def _std(p: Tensor, values: Tensor) -> Tensor:
     """The spread: sqrt(E[k^2] - E[k]^2), clamped against rounding below zero."""
-    return (p @ values.square() - (p @ values).square()).clamp_(min=0).sqrt_()
+    return _spread_of(p @ values, p @ values.square())
+
+
+def _spread_of(mean: Tensor, second_moment: Tensor) -> Tensor:
+    return (second_moment - mean.square()).clamp_(min=0).sqrt_()
+
+
+def _mean_and_std(p: Tensor, values: Tensor) -> Tensor:
+    """:func:`_mean` and :func:`_std` of one softmax, stacked on a last axis of 2: the same
+    values as each alone, for one pass over the distribution instead of two."""
+    mean = p @ values
+    return torch.stack([mean, _spread_of(mean, p @ values.square())], -1)
 
 
 def _in_bands(z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor,
@@ -143,17 +154,41 @@ def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int
 
 
 class DisparityRegression(nn.Module):
-    """Module form of :func:`disparity_regression` for a fixed maximum disparity."""
+    """Module form of :func:`disparity_regression` for a fixed maximum disparity.
+
+    With ``keep_spread`` set (:func:`lsn.pipeline.confidence.capture_scores` sets it) and no
+    gradient wanted, a call also leaves the distribution's spread in ``spread``
+    (:func:`disparity_and_spread`: one pass for both); else ``spread`` is None.
+    """
 
     def __init__(self, max_disparity: int):
         super().__init__()
         self.max_disparity = max_disparity
+        self.keep_spread = False
+        self.spread: Tensor | None = None
 
     def forward(self, cost: Tensor, size: tuple[int, int]) -> Tensor:
+        self.spread = None
+        if self.keep_spread and not torch.is_grad_enabled() and not torch.jit.is_tracing():
+            disparity, self.spread = disparity_and_spread(cost, size, self.max_disparity)
+            return disparity
         return disparity_regression(cost, size, self.max_disparity)
 
     def extra_repr(self) -> str:
         return f"max_disparity={self.max_disparity}"
+
+
+def disparity_and_spread(cost: Tensor, size: tuple[int, int], max_disparity: int
+                         ) -> tuple[Tensor, Tensor]:
+    """:func:`disparity_regression` and :func:`disparity_spread` of the same scores, without
+    gradients, from one pass of the interpolation and the softmax (each alone makes its
+    own): the same values as the two calls (outside autocast). Two (B, 1, H, W) maps, px."""
+    with torch.no_grad():
+        both = _in_bands(*_width_interpolated(cost, size, max_disparity), _mean_and_std)
+    # under bfloat16 autocast the disparity is what the regression gives there, the spread
+    # float32 as disparity_spread's
+    return both[..., 0].unsqueeze(1), both[..., 1].unsqueeze(1).to(torch.promote_types(
+        cost.dtype, torch.float32))
 
 
 def disparity_spread(cost: Tensor, size: tuple[int, int], max_disparity: int) -> Tensor:

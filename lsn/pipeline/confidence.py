@@ -65,13 +65,17 @@ class Scores:
     cost: Tensor | None = None
     size: tuple[int, int] = (0, 0)
     max_disparity: int = 0
+    computed: Tensor | None = None
 
     def spread(self) -> Tensor:
         """The spread of the last call's distribution, (B, 1, H, W) px (see
-        :func:`lsn.matching.disparity_spread`)."""
+        :func:`lsn.matching.disparity_spread`): the one the call computed beside the
+        disparity where it ran without gradients, else computed from the scores now."""
         if self.cost is None:
             raise InputTypeError("confidence: the network regressed no disparity while "
                                  "its scores were captured")
+        if self.computed is not None:
+            return self.computed
         return disparity_spread(self.cost, self.size, self.max_disparity)
 
 
@@ -94,11 +98,16 @@ def capture_scores(net: torch.nn.Module) -> Iterator[Scores]:
     def keep(module: DisparityRegression, args: tuple, output: Tensor) -> None:
         scores.cost, scores.size = args[0].detach(), tuple(args[1])
         scores.max_disparity = module.max_disparity
+        scores.computed = module.spread  # one pass for both, where it ran without gradients
 
     handles = [m.register_forward_hook(keep) for m in modules]
+    for m in modules:
+        m.keep_spread = True
     try:
         yield scores
     finally:
+        for m in modules:
+            m.keep_spread, m.spread = False, None
         for handle in handles:
             handle.remove()
 
