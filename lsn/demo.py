@@ -175,8 +175,8 @@ def run_demo(out_dir: str | Path = "lsn-demo", *, steps: int = ADAPT_STEPS,
     rows["census SGM guided + Lidar fill"] = _metrics(sgbm_lidar_fill(guided, lidar), gt)
     rows["census SGM guided, holes filled"] = _metrics(fill_holes(guided.disparity), gt)
 
-    common = dict(adapt_steps=steps, adapt_scale=adapt_scale, device=device, progress=progress, seed=seed,
-                  model=MODEL, pretrained=pretrained, return_details=True)
+    common = dict(adapt_steps=steps, adapt_scale=adapt_scale, device=device, progress=progress,
+                  seed=seed, model=MODEL, pretrained=pretrained, return_details=True)
     start = time.perf_counter()
     stereo = fuse(left, right, None, **common)
     rows["stereo only (lsn)"] = _metrics(stereo.disparity, gt)

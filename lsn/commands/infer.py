@@ -297,8 +297,9 @@ def _write(out: Path, frame: Frame, loaded: LoadedFrame, result, args: argparse.
                           confidence=result.confidence, min_confidence=args.min_confidence,
                           cloud=cloud)
     now = time.perf_counter()
-    print(f"{where} {frame.name}: {size_text(*loaded.left.shape[:2])}, {loaded.lidar_points} Lidar points, "
-          f"{now - begin:.1f} s, {done / (now - started):.2f} frames/s -> "
+    print(f"{where} {frame.name}: {size_text(*loaded.left.shape[:2])}, "
+          f"{loaded.lidar_points} Lidar points, {now - begin:.1f} s, "
+          f"{done / (now - started):.2f} frames/s -> "
           + ", ".join(str(p) for p in paths.values()), flush=True)
 
 

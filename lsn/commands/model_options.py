@@ -38,7 +38,7 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
                        "default: the model spec's feedback.at_test (off in the paper)")
     group.add_argument("--scale", type=float, default=1.0,
                        help="run the network at this fraction of the input size and upsample "
-                       "the result (e.g. 0.5: about 4x faster on a CPU); outputs keep the "
+                       "the result (e.g. 0.5: about 0.4x the time, coarser); outputs keep the "
                        "input size (default: 1)")
 
 

@@ -221,5 +221,5 @@ def describe(scene: ValidationScene) -> str:
              if scene.lidar_wrong is not None and points.any() else "")
     known = scene.gt > 0
     top = float(scene.gt.max()) if known.any() else 0.0
-    return (f"{scene.name}: {size_text(height, width)}, Lidar {points.mean():.2%} of pixels{wrong}, "
-            f"gt {known.mean():.1%} of pixels, max {top:.1f} px")
+    return (f"{scene.name}: {size_text(height, width)}, Lidar {points.mean():.2%} of "
+            f"pixels{wrong}, gt {known.mean():.1%} of pixels, max {top:.1f} px")

@@ -11,7 +11,7 @@ merges it with a census SGM guided by the same Lidar where that is sure (see :fu
 for the steps), and returns a dense disparity at the input's size, in the input's pixels.
 Optionally (``adapt_steps``) it first adapts the weights to this very pair by the paper's
 self-supervised training (the feedback loop and Eq. 2's losses, no ground truth) at
-``scale`` times the input size; that is off by default, since it did not pay for its time
+``adapt_scale`` times the input size; that is off by default, since it did not pay for its time
 on the validation scenes.
 """
 
@@ -174,8 +174,8 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             weights).
         device: torch device for a network built here; None: cuda when available, else cpu.
         scale: working scale of the prediction and of the classical matcher (1: the input's
-            size; 0.5: half its width and height, about 4x faster); every map returned is
-            at the input's size.
+            size; 0.5: half its width and height, about 0.4x the time and coarser,
+            ``docs/performance.md``); every map returned is at the input's size.
         max_disparity: the range searched, px of the input: ``"auto"`` (from the data), a
             number (a warning when the Lidar needs more), or None (the network's own).
         classical: the classical matcher to merge with: a :data:`lsn.CLASSICAL` name, spec

@@ -94,12 +94,12 @@ class PredictResult:
     Attributes:
         disparity: ``(1, 1, H, W)`` float32 left disparity, px of the input, on the model's
             device.
-        confidence: ``(1, 1, H, W)`` float32 in [0, 1] (:mod:`lsn.pipeline.confidence`: the spread of
-            the network's distribution over disparities, blended with the agreement of the
-            Lidar points it was given, the cleaned ones with ``clean_lidar``), bilinearly
-            resized from the working scale.
-        range: the disparity range the network ran with (:mod:`lsn.pipeline.disparity_range`), px of
-            the working scale.
+        confidence: ``(1, 1, H, W)`` float32 in [0, 1] (:mod:`lsn.pipeline.confidence`: the
+            spread of the network's distribution over disparities, blended with the agreement
+            of the Lidar points it was given, the cleaned ones with ``clean_lidar``),
+            bilinearly resized from the working scale.
+        range: the disparity range the network ran with
+            (:mod:`lsn.pipeline.disparity_range`), px of the working scale.
     """
 
     disparity: Tensor
@@ -126,17 +126,21 @@ def predict(model: torch.nn.Module, left: Any, right: Any, lidar_left: Any = Non
     Args:
         model: a :class:`~lsn.model.LidarStereoNet` (:func:`lsn.create_model` gives one in
             eval mode; its mode and device are used as they are).
-        left, right: the rectified pair, anything :func:`lsn.pipeline.inputs.as_image` takes, the same size.
+        left, right: the rectified pair, anything :func:`lsn.pipeline.inputs.as_image` takes,
+            the same size.
         lidar_left, lidar_right: Lidar disparity maps in pixels (0 = no point), anything
-            :func:`lsn.pipeline.inputs.as_disparity` takes, or None. A missing right map is derived from the
-            left one (:func:`right_lidar_from_left`); no Lidar at all is pure stereo.
+            :func:`lsn.pipeline.inputs.as_disparity` takes, or None. A missing right map is
+            derived from the left one (:func:`right_lidar_from_left`); no Lidar at all is
+            pure stereo.
         scale: run the network at ``scale`` times the input size (images resized with
-            antialiasing, Lidar points moved with :func:`lsn.pipeline.resize.resize_sparse_disparity`), then
-            upsample the disparity bilinearly to the input size and multiply it by
-            ``1 / scale``: much faster on a CPU (``0.5``: about 4x), coarser.
+            antialiasing, Lidar points moved with
+            :func:`lsn.pipeline.resize.resize_sparse_disparity`), then upsample the disparity
+            bilinearly to the input size and multiply it by ``1 / scale``: faster on a CPU
+            (``0.5``: about 0.4x the time of lsn.fuse), coarser.
         max_disparity: the range searched, px of the input: ``"auto"`` chooses it from the
-            Lidar's range, or SGBM's without a Lidar (:func:`lsn.pipeline.disparity_range.choose_range`:
-            never below the network's own); a number is used as it is (a warning when the
+            Lidar's range, or SGBM's without a Lidar
+            (:func:`lsn.pipeline.disparity_range.choose_range`: never below the network's
+            own); a number is used as it is (a warning when the
             Lidar needs more); None keeps the network's own range.
         bf16: run under bfloat16 autocast (CPU or GPU); the output is float32 anyway.
         clean_lidar: first a Verify pass (the feedback loop at test time) removes the Lidar
@@ -203,8 +207,8 @@ def _confidence(scores: Scores, disparity: Tensor, lidar: Tensor | None,
 def working_range(net: torch.nn.Module, images: list[Tensor], lidars: list[Tensor | None],
                   max_disparity: int | str | None, scale: float = 1.0) -> DisparityRange:
     """The range that :func:`predict` runs ``net`` with, for inputs already at the working
-    scale (:func:`lsn.pipeline.inputs.prepare_pair`); ``max_disparity`` as for :func:`predict` (a number is px
-    of the input, so it is multiplied by ``scale``)."""
+    scale (:func:`lsn.pipeline.inputs.prepare_pair`); ``max_disparity`` as for :func:`predict`
+    (a number is px of the input, so it is multiplied by ``scale``)."""
     if max_disparity is None:
         return DisparityRange(net.max_disparity, 0.0, "model", True)
     size = tuple(images[0].shape[-2:])

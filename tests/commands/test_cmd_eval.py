@@ -99,16 +99,23 @@ def test_evaluate_model_scores_lsn_fuse_with_a_classical_matcher():
                 assert got[metric] == pytest.approx(float(value), rel=1e-5, abs=1e-7), metric
 
 
-def test_eval_says_what_it_scored(run_lsn, model_args, small_pair, tmp_path):
+@pytest.fixture
+def rig_with_gt(small_pair, tmp_path):
+    """A folder in StereoFolder's layout: the small pair as frame a, ground truth 4 px."""
     root = tmp_path / "rig"
     for side, path in zip(("left", "right"), small_pair):
         (root / side).mkdir(parents=True)
         (root / side / "a.png").write_bytes(path.read_bytes())
     write_disparity_png(root / "gt_left" / "a.png", np.full((48, 64), 4.0, np.float32))
-    base = ("eval", "folder", root, "--arg", "focal=700", "--arg", "baseline=0.5",
+    return root
+
+
+def test_eval_says_what_it_scored(run_lsn, model_args, rig_with_gt):
+    base = ("eval", "folder", rig_with_gt, "--arg", "focal=700", "--arg", "baseline=0.5",
             "--no-progress", *model_args)
     code, fused, err = run_lsn(*base)
-    assert code == 0, err and "lsn.fuse, merged with census-sgm" in fused
+    assert code == 0, err
+    assert "lsn.fuse, merged with census-sgm" in fused
     code, alone, err = run_lsn(*base, "--classical", "none")
     assert code == 0, err
     assert "the network alone (lsn.predict)" in alone
@@ -128,13 +135,8 @@ def test_format_table_shows_missing_values_as_dashes():
     assert next(line for line in table.splitlines() if line.startswith("EPE")).split()[-1] == "-"
 
 
-def test_eval_folder_with_ground_truth(run_lsn, model_args, small_pair, tmp_path):
-    root = tmp_path / "rig"
-    for side, path in zip(("left", "right"), small_pair):
-        (root / side).mkdir(parents=True)
-        (root / side / "a.png").write_bytes(path.read_bytes())
-    write_disparity_png(root / "gt_left" / "a.png", np.full((48, 64), 4.0, np.float32))
-    code, printed, err = run_lsn("eval", "folder", root, "--arg", "focal=700",
+def test_eval_folder_with_ground_truth(run_lsn, model_args, rig_with_gt):
+    code, printed, err = run_lsn("eval", "folder", rig_with_gt, "--arg", "focal=700",
                                  "--arg", "baseline=0.5", "--no-progress", *model_args)
     assert code == 0, err
     assert "bad-3 (> 3 px)" in printed
