@@ -7,7 +7,7 @@ from torch.autograd import gradcheck
 
 from lsn.encoders import (DenseResNetEncoder, NoLidarEncoder, PSMEncoder, SparseConv2d,
                           SparseConvEncoder, sparse_conv2d)
-from lsn.encoders.sparse_conv import SparseConvSpec
+from lsn.encoders.sparse_conv import SparseConvSpec, box_count
 from lsn.config.spec import SpecError
 
 
@@ -88,7 +88,7 @@ def sparse_conv_loop(x, mask, weight, bias, stride, eps=1e-5):
     return out, new_mask
 
 
-@pytest.mark.parametrize("stride, k", [(1, 3), (2, 3), (1, 5), (2, 5)])
+@pytest.mark.parametrize("stride, k", [(1, 3), (2, 3), (1, 5), (2, 5), (1, 11), (2, 7)])
 def test_sparse_conv_matches_brute_force(stride, k):
     g = torch.Generator().manual_seed(k * 10 + stride)
     x = torch.randn(2, 2, 7, 9, generator=g, dtype=torch.float64)
@@ -104,6 +104,18 @@ def test_sparse_conv_matches_brute_force(stride, k):
     # values at invalid pixels do not matter
     got2, _ = sparse_conv2d(x + 100 * (1 - mask), mask, weight, bias, stride)
     torch.testing.assert_close(got2, got, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("size", [(7, 9), (12, 17), (5, 4)])
+@pytest.mark.parametrize("k, stride", [(3, 1), (5, 2), (7, 2), (11, 1)])
+def test_box_count_is_the_ones_convolution_exactly(size, k, stride):
+    g = torch.Generator().manual_seed(k + stride)
+    mask = (torch.rand(2, 1, *size, generator=g) < 0.3).float()
+    ones = torch.ones(1, 1, k, k)
+    want = F.conv2d(mask, ones, None, stride, (k - 1) // 2)
+    got = box_count(mask, k, stride)
+    assert got.shape == want.shape
+    assert torch.equal(got, want)  # integers: exact, whatever the order of summation
 
 
 def test_sparse_conv_gradcheck_float64():
