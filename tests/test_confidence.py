@@ -35,10 +35,7 @@ def materialised_spread(cost: torch.Tensor, size: tuple[int, int], d: int) -> to
     return ((p * (k - mean) ** 2).sum(1, keepdim=True)).sqrt()
 
 
-def test_spread_equals_the_materialised_volume(monkeypatch):
-    import lsn.matching.regression as regression
-
-    monkeypatch.setattr(regression, "BAND_ELEMENTS", 200)  # several bands of rows
+def test_spread_equals_the_materialised_volume():
     cost = torch.randn(2, 1, 3, 5, 4, dtype=torch.float64) * 3
     got = disparity_spread(cost, (12, 20), 16)
     assert got.shape == (2, 1, 12, 20) and got.dtype == torch.float64

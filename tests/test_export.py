@@ -17,7 +17,6 @@ from model_tiny import H, W, pair, tiny_model
 from shared_data import require_module
 
 import lsn.export as export
-import lsn.matching.regression as regression
 from lsn.build import build_filter
 from lsn.pipeline.disparity_range import using_range
 from lsn.errors import InputError
@@ -45,11 +44,9 @@ def no_module_trains(module: torch.nn.Module) -> bool:
 
 
 # -- the regression's plain-op path -----------------------------------------------------------
-@pytest.mark.parametrize("band", [regression.BAND_ELEMENTS, 4 * 7 * 16])  # one band, many
-def test_plain_regression_equals_the_autograd_function(band, monkeypatch):
+def test_plain_regression_equals_the_autograd_function(monkeypatch):
     """The path used while tracing or exporting computes the same values as the
     autograd.Function (float64, random scores; bit for bit in float32 too)."""
-    monkeypatch.setattr(regression, "BAND_ELEMENTS", band)
     g = torch.Generator().manual_seed(0)
     for dtype in (torch.float64, torch.float32):
         cost = (torch.randn(2, 1, 3, 7, 4, generator=g) * 4).to(dtype)

@@ -10,13 +10,16 @@ a softmax, and its expectation is the disparity (Kendall et al.'s soft-argmin):
 Materialised, the upsampled volume is ``D * H * W`` values (100 MB at 256x512, 370 MB at
 384x1248) and autograd keeps its softmax for every output. Here the upsampling is split:
 along width and disparity it runs once on the 1/4-height volume; along height, the
-softmax and the expectation run in bands of rows, and the backward pass recomputes each
-band from the 1/4-height volume, so no full-resolution volume is ever stored. The
-values are those of the materialised computation.
+softmax and the expectation run one output row at a time (a row stays in the CPU's
+cache; on 2 cores at 384x1248 this is 0.5x the time of bands of 17 rows gathered with
+``index_select``), and the backward pass recomputes each row from the 1/4-height volume,
+so no full-resolution volume is ever stored. The values are those of the materialised
+computation.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 import torch
@@ -25,51 +28,48 @@ from torch import Tensor, nn
 
 from lsn.checks import check_shape
 
-BAND_ELEMENTS = 1 << 22
-"""Values of the full-resolution volume handled at once (16 MB in float32)."""
+Row = tuple[int, int, float]
+"""One output row of the height interpolation: its two source rows and the weight of the
+second, ``(i0, i1, lambda)``: ``row = lerp(z[i0], z[i1], lambda)``."""
 
 
-def _rows(out_size: int, in_size: int, device: torch.device) -> tuple[Tensor, Tensor, Tensor]:
+def _rows(out_size: int, in_size: int) -> list[Row]:
     """Source rows and weights of linear interpolation with ``align_corners=True``."""
     scale = (in_size - 1) / (out_size - 1) if out_size > 1 else 0.0
-    src = torch.arange(out_size, device=device, dtype=torch.float64) * scale
-    i0 = src.floor().long().clamp(max=in_size - 1)
-    i1 = (i0 + 1).clamp(max=in_size - 1)
-    return i0, i1, src - i0  # float64; cast to the volume's dtype by the caller
+    rows = []
+    for r in range(out_size):
+        src = r * scale  # float64, as F.interpolate computes it
+        i0 = min(math.floor(src), in_size - 1)
+        rows.append((i0, min(i0 + 1, in_size - 1), src - i0))
+    return rows
 
 
-class _BandedSoftArgmin(torch.autograd.Function):
-    """Height interpolation + softmax + expectation over the last axis, in bands of rows."""
-
-    @staticmethod
-    def forward(ctx: Any, z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor) -> Tensor:
-        lam = lam.to(z.dtype)
-        ctx.save_for_backward(z, i0, i1, lam)
-        return _in_bands(z, i0, i1, lam, _mean)
+class _RowSoftArgmin(torch.autograd.Function):
+    """Height interpolation + softmax + expectation over the last axis, row by row."""
 
     @staticmethod
-    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, None, None, None]:
-        z, i0, i1, lam = ctx.saved_tensors
-        b, _, w, d = z.shape
-        values = torch.arange(d, device=z.device, dtype=z.dtype)
+    def forward(ctx: Any, z: Tensor, rows: list[Row]) -> Tensor:
+        ctx.save_for_backward(z)
+        ctx.rows = rows
+        return _by_row(z, rows, _mean)
+
+    @staticmethod
+    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, None]:
+        z, = ctx.saved_tensors
+        values = torch.arange(z.shape[-1], device=z.device, dtype=z.dtype)
         grad_z = torch.zeros_like(z)
-        step = max(1, BAND_ELEMENTS // (b * w * d))
-        for r in range(0, i0.numel(), step):
-            rows = slice(r, r + step)
-            p = _band_softmax(z, i0[rows], i1[rows], lam[rows])
-            mean = p @ values
+        for r, (i0, i1, lam) in enumerate(ctx.rows):
+            p = _row_softmax(z, i0, i1, lam)
             # d mean / d logit_k = p_k (k - mean)
-            g = p.mul_(values - mean[..., None]).mul_(grad[:, rows, :, None])
-            weight = lam[rows].view(1, -1, 1, 1)
-            grad_z.index_add_(1, i0[rows], g * (1 - weight))
-            grad_z.index_add_(1, i1[rows], g.mul_(weight))
-        return grad_z, None, None, None
+            g = p.mul_(values - (p @ values)[..., None]).mul_(grad[:, r, :, None])
+            grad_z[:, i0].add_(g, alpha=1 - lam)
+            grad_z[:, i1].add_(g, alpha=lam)
+        return grad_z, None
 
 
-def _band_softmax(z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor) -> Tensor:
-    weight = lam.view(1, -1, 1, 1)
-    logits = torch.lerp(z.index_select(1, i0), z.index_select(1, i1), weight)
-    return torch.softmax(logits, dim=-1)
+def _row_softmax(z: Tensor, i0: int, i1: int, lam: float) -> Tensor:
+    """The distribution over D at one output row, (B, W, D)."""
+    return torch.softmax(torch.lerp(z[:, i0], z[:, i1], lam), dim=-1)
 
 
 def _mean(p: Tensor, values: Tensor) -> Tensor:
@@ -93,26 +93,22 @@ def _mean_and_std(p: Tensor, values: Tensor) -> Tensor:
     return torch.stack([mean, _spread_of(mean, p @ values.square())], -1)
 
 
-def _in_bands(z: Tensor, i0: Tensor, i1: Tensor, lam: Tensor,
-              statistic: Callable[[Tensor, Tensor], Tensor]) -> Tensor:
-    """``statistic(p, k)`` of the distribution at every output row, (B, H, W), in bands of
-    rows of :data:`BAND_ELEMENTS` values: the rows are interpolated from the 1/4-height
-    volume ``z`` (B, h, W, D), softmaxed over D and reduced band by band, joined with
-    ``torch.cat`` (plain tensor ops, so that ``torch.jit.trace`` and the exporters can
-    follow them where the autograd Function would trace to an unserialisable Python call)."""
-    b, _, w, d = z.shape
-    values = torch.arange(d, device=z.device, dtype=z.dtype)
-    lam = lam.to(z.dtype)
-    step = max(1, BAND_ELEMENTS // (b * w * d))
-    return torch.cat([statistic(_band_softmax(z, i0[r:r + step], i1[r:r + step],
-                                              lam[r:r + step]), values)
-                      for r in range(0, i0.numel(), step)], dim=1)
+def _by_row(z: Tensor, rows: list[Row], statistic: Callable[[Tensor, Tensor], Tensor]
+            ) -> Tensor:
+    """``statistic(p, k)`` of the distribution at every output row, (B, H, W): each row is
+    interpolated from the 1/4-height volume ``z`` (B, h, W, D), softmaxed over D and
+    reduced, one row at a time (a row, ``W * D`` values, stays in the CPU's cache through
+    the three steps), joined with ``torch.stack`` (plain tensor ops, so that
+    ``torch.jit.trace`` and the exporters can follow them where the autograd Function
+    would trace to an unserialisable Python call)."""
+    values = torch.arange(z.shape[-1], device=z.device, dtype=z.dtype)
+    return torch.stack([statistic(_row_softmax(z, *row), values) for row in rows], dim=1)
 
 
 def _width_interpolated(cost: Tensor, size: tuple[int, int], max_disparity: int
-                        ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+                        ) -> tuple[Tensor, list[Row]]:
     """The scores (B, 1, h, w, D') interpolated along width and disparity, (B, h, W, D), in
-    float32 (float64 kept), and the rows and weights of the height interpolation."""
+    float32 (float64 kept), and the rows of the height interpolation."""
     check_shape(cost, "cost", "B, C, h, w, D", channels=1)
     b, _, h, w, planes = cost.shape
     height, width = size
@@ -120,7 +116,7 @@ def _width_interpolated(cost: Tensor, size: tuple[int, int], max_disparity: int
         cost = cost.float()
     z = F.interpolate(cost.reshape(b * h, 1, w, planes), (width, max_disparity),
                       mode="bilinear", align_corners=True).view(b, h, width, max_disparity)
-    return (z, *_rows(height, h, cost.device))
+    return z, _rows(height, h)
 
 
 def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int) -> Tensor:
@@ -146,11 +142,11 @@ def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int
         >>> disparity_regression(cost, (8, 8), 16)[0, 0, 0, 0]
         tensor(15.)
     """
-    z, i0, i1, lam = _width_interpolated(cost, size, max_disparity)
+    z, rows = _width_interpolated(cost, size, max_disparity)
     if (torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()  # is_exporting: torch 2.6+
             or getattr(torch.compiler, "is_exporting", lambda: False)()):
-        return _in_bands(z, i0, i1, lam, _mean).unsqueeze(1)
-    return _BandedSoftArgmin.apply(z, i0, i1, lam).unsqueeze(1)
+        return _by_row(z, rows, _mean).unsqueeze(1)
+    return _RowSoftArgmin.apply(z, rows).unsqueeze(1)
 
 
 class DisparityRegression(nn.Module):
@@ -184,7 +180,7 @@ def disparity_and_spread(cost: Tensor, size: tuple[int, int], max_disparity: int
     gradients, from one pass of the interpolation and the softmax (each alone makes its
     own): the same values as the two calls (outside autocast). Two (B, 1, H, W) maps, px."""
     with torch.no_grad():
-        both = _in_bands(*_width_interpolated(cost, size, max_disparity), _mean_and_std)
+        both = _by_row(*_width_interpolated(cost, size, max_disparity), _mean_and_std)
     # under bfloat16 autocast the disparity is what the regression gives there, the spread
     # float32 as disparity_spread's
     return both[..., 0].unsqueeze(1), both[..., 1].unsqueeze(1).to(torch.promote_types(
@@ -195,7 +191,7 @@ def disparity_spread(cost: Tensor, size: tuple[int, int], max_disparity: int) ->
     """The spread of the soft-argmin's distribution: its standard deviation, px.
 
     ``sqrt(sum_k (k - d_hat)^2 * softmax_k(upsample(s)))`` over the same distribution as
-    :func:`disparity_regression` (the same interpolation, in the same bands of rows), with
+    :func:`disparity_regression` (the same interpolation, row by row), with
     no gradient. A unimodal, peaked distribution gives a small spread; a flat or two-peaked
     one (occlusions, texture-less surfaces, repetitive patterns) a large one.
 
@@ -211,4 +207,4 @@ def disparity_spread(cost: Tensor, size: tuple[int, int], max_disparity: int) ->
         True
     """
     with torch.no_grad():
-        return _in_bands(*_width_interpolated(cost, size, max_disparity), _std).unsqueeze(1)
+        return _by_row(*_width_interpolated(cost, size, max_disparity), _std).unsqueeze(1)

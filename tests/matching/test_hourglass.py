@@ -4,7 +4,6 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-import lsn.matching.regression as regression
 from lsn.matching import HourglassHead, concat_volume, disparity_regression
 from lsn.matching.cost_volume import concat_volume_conv
 from lsn.matching.hourglass import HourglassSpec
@@ -211,9 +210,7 @@ def materialised(cost, size, max_disparity):
     return (torch.softmax(vol, 1) * values).sum(1, keepdim=True)
 
 
-@pytest.mark.parametrize("band", [1 << 22, 97])  # one band; many bands of a few rows
-def test_banded_regression_equals_materialised(band, monkeypatch):
-    monkeypatch.setattr(regression, "BAND_ELEMENTS", band)
+def test_row_by_row_regression_equals_materialised():
     g = torch.Generator().manual_seed(2)
     cost = (torch.randn(2, 1, 3, 5, 4, generator=g, dtype=torch.float64) * 3).requires_grad_()
     weights = torch.randn(2, 1, 12, 20, generator=g, dtype=torch.float64)
