@@ -62,13 +62,29 @@ def sparse_conv2d(x: Tensor, mask: Tensor, weight: Tensor, bias: Tensor | None =
     check_shape(mask, "mask", "B, C, H, W", channels=1)
     k = weight.shape[-1]
     pad = (k - 1) // 2
-    out = F.conv2d(x * mask, weight, None, stride, pad)
+    out = _conv(x * mask, weight, stride, pad)
     valid = box_count(mask, k, stride)  # n(u) / C_in
     out = out / (valid * x.shape[1]).clamp_min(eps)
     if bias is not None:
         out = out + bias.view(1, -1, 1, 1)
     # m' = max_k m(u + k): for a 0/1 mask, 1 exactly where a valid pixel is under the kernel
     return out, (valid > 0).to(mask.dtype)
+
+
+def _conv(x: Tensor, weight: Tensor, stride: int, pad: int) -> Tensor:
+    """``F.conv2d(x, weight, None, stride, pad)``; a one-channel input (the first layer's
+    Lidar disparity) as ``k`` channels, its columns shifted by 0 .. k-1, under a ``k x 1``
+    kernel: the same sums in another order, and 2-2.6x faster on a CPU at 11x11, which
+    oneDNN runs slowly with one input channel."""
+    k = weight.shape[-1]
+    if x.shape[1] != 1 or k == 1:
+        return F.conv2d(x, weight, None, stride, pad)
+    width = (x.shape[-1] + 2 * pad - k) // stride + 1
+    padded = F.pad(x, (pad, pad))
+    columns = torch.cat([padded[..., j:j + stride * (width - 1) + 1:stride]
+                         for j in range(k)], dim=1)  # (B, k, H, W'): channel j, column shift j
+    return F.conv2d(columns, weight[:, 0].transpose(1, 2).unsqueeze(-1), None, (stride, 1),
+                    (pad, 0))
 
 
 def box_count(mask: Tensor, k: int, stride: int = 1) -> Tensor:

@@ -88,13 +88,14 @@ def sparse_conv_loop(x, mask, weight, bias, stride, eps=1e-5):
     return out, new_mask
 
 
+@pytest.mark.parametrize("channels", [1, 2])  # one channel: the first layer's own path
 @pytest.mark.parametrize("stride, k", [(1, 3), (2, 3), (1, 5), (2, 5), (1, 11), (2, 7)])
-def test_sparse_conv_matches_brute_force(stride, k):
+def test_sparse_conv_matches_brute_force(stride, k, channels):
     g = torch.Generator().manual_seed(k * 10 + stride)
-    x = torch.randn(2, 2, 7, 9, generator=g, dtype=torch.float64)
+    x = torch.randn(2, channels, 7, 9, generator=g, dtype=torch.float64)
     mask = (torch.rand(2, 1, 7, 9, generator=g) < 0.25).double()
     mask[1, :, :4, :5] = 0  # a region with no valid input: the output there is the bias
-    weight = torch.randn(3, 2, k, k, generator=g, dtype=torch.float64)
+    weight = torch.randn(3, channels, k, k, generator=g, dtype=torch.float64)
     bias = torch.randn(3, generator=g, dtype=torch.float64)
     got, got_mask = sparse_conv2d(x, mask, weight, bias, stride)
     want, want_mask = sparse_conv_loop(x, mask, weight, bias, stride)
@@ -120,13 +121,16 @@ def test_box_count_is_the_ones_convolution_exactly(size, k, stride):
 
 def test_sparse_conv_gradcheck_float64():
     g = torch.Generator().manual_seed(3)
-    x = torch.randn(1, 2, 4, 5, generator=g, dtype=torch.float64, requires_grad=True)
     mask = (torch.rand(1, 1, 4, 5, generator=g) < 0.4).double()
-    weight = torch.randn(2, 2, 3, 3, generator=g, dtype=torch.float64, requires_grad=True)
     bias = torch.randn(2, generator=g, dtype=torch.float64, requires_grad=True)
-    for stride in (1, 2):
-        assert gradcheck(lambda a, w_, b_: sparse_conv2d(a, mask, w_, b_, stride)[0],
-                         (x, weight, bias), eps=1e-6, atol=1e-6)
+    for channels in (1, 2):
+        x = torch.randn(1, channels, 4, 5, generator=g, dtype=torch.float64,
+                        requires_grad=True)
+        weight = torch.randn(2, channels, 3, 3, generator=g, dtype=torch.float64,
+                             requires_grad=True)
+        for stride in (1, 2):
+            assert gradcheck(lambda a, w_, b_: sparse_conv2d(a, mask, w_, b_, stride)[0],
+                             (x, weight, bias), eps=1e-6, atol=1e-6)
 
 
 def _uniform_weights_(encoder: SparseConvEncoder, seed: int = 0) -> None:
