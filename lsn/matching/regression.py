@@ -28,6 +28,10 @@ from torch import Tensor, nn
 
 from lsn.checks import check_shape
 
+EXPORT_BAND_ELEMENTS = 1 << 22
+"""Values of the full-resolution volume a traced or exported graph handles at once (16 MB in
+float32)."""
+
 Row = tuple[int, int, float]
 """One output row of the height interpolation: its two source rows and the weight of the
 second, ``(i0, i1, lambda)``: ``row = lerp(z[i0], z[i1], lambda)``."""
@@ -59,7 +63,7 @@ class _RowSoftArgmin(torch.autograd.Function):
         values = torch.arange(z.shape[-1], device=z.device, dtype=z.dtype)
         grad_z = torch.zeros_like(z)
         for r, (i0, i1, lam) in enumerate(ctx.rows):
-            p = _row_softmax(z, i0, i1, lam)
+            p = _softmax(z, [(i0, i1, lam)])[:, 0]
             # d mean / d logit_k = p_k (k - mean)
             g = p.mul_(values - (p @ values)[..., None]).mul_(grad[:, r, :, None])
             grad_z[:, i0].add_(g, alpha=1 - lam)
@@ -67,9 +71,18 @@ class _RowSoftArgmin(torch.autograd.Function):
         return grad_z, None
 
 
-def _row_softmax(z: Tensor, i0: int, i1: int, lam: float) -> Tensor:
-    """The distribution over D at one output row, (B, W, D)."""
-    return torch.softmax(torch.lerp(z[:, i0], z[:, i1], lam), dim=-1)
+def _softmax(z: Tensor, rows: list[Row]) -> Tensor:
+    """The distributions over D at these output rows, (B, len(rows), W, D): one row from
+    views of its two source rows; several gathered with ``index_select``."""
+    if len(rows) == 1:
+        (i0, i1, lam), = rows
+        logits = torch.lerp(z[:, i0:i0 + 1], z[:, i1:i1 + 1], lam)
+    else:
+        i0, i1, lam = zip(*rows)
+        weight = torch.tensor(lam, dtype=torch.float64, device=z.device).to(z.dtype)
+        logits = torch.lerp(*(z.index_select(1, torch.tensor(i, device=z.device))
+                              for i in (i0, i1)), weight.view(1, -1, 1, 1))
+    return torch.softmax(logits, dim=-1)
 
 
 def _mean(p: Tensor, values: Tensor) -> Tensor:
@@ -93,16 +106,19 @@ def _mean_and_std(p: Tensor, values: Tensor) -> Tensor:
     return torch.stack([mean, _spread_of(mean, p @ values.square())], -1)
 
 
-def _by_row(z: Tensor, rows: list[Row], statistic: Callable[[Tensor, Tensor], Tensor]
-            ) -> Tensor:
-    """``statistic(p, k)`` of the distribution at every output row, (B, H, W): each row is
+def _by_row(z: Tensor, rows: list[Row], statistic: Callable[[Tensor, Tensor], Tensor],
+            band: int = 1) -> Tensor:
+    """``statistic(p, k)`` of the distribution at every output row, (B, H, W): the rows are
     interpolated from the 1/4-height volume ``z`` (B, h, W, D), softmaxed over D and
-    reduced, one row at a time (a row, ``W * D`` values, stays in the CPU's cache through
-    the three steps), joined with ``torch.stack`` (plain tensor ops, so that
+    reduced ``band`` rows at a time, joined with ``torch.cat`` (plain tensor ops, so that
     ``torch.jit.trace`` and the exporters can follow them where the autograd Function
-    would trace to an unserialisable Python call)."""
+    would trace to an unserialisable Python call). One row at a time (``W * D`` values)
+    stays in the CPU's cache through the three steps; a traced graph takes bands of
+    :data:`EXPORT_BAND_ELEMENTS` values, a few operations for the whole image rather than a
+    few per row (the same values)."""
     values = torch.arange(z.shape[-1], device=z.device, dtype=z.dtype)
-    return torch.stack([statistic(_row_softmax(z, *row), values) for row in rows], dim=1)
+    return torch.cat([statistic(_softmax(z, rows[r:r + band]), values)
+                      for r in range(0, len(rows), band)], dim=1)
 
 
 def _width_interpolated(cost: Tensor, size: tuple[int, int], max_disparity: int
@@ -145,7 +161,8 @@ def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int
     z, rows = _width_interpolated(cost, size, max_disparity)
     if (torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()  # is_exporting: torch 2.6+
             or getattr(torch.compiler, "is_exporting", lambda: False)()):
-        return _by_row(z, rows, _mean).unsqueeze(1)
+        band = max(1, EXPORT_BAND_ELEMENTS // z[:, 0].numel())
+        return _by_row(z, rows, _mean, band).unsqueeze(1)
     return _RowSoftArgmin.apply(z, rows).unsqueeze(1)
 
 
