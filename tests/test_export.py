@@ -22,6 +22,7 @@ from lsn.pipeline.disparity_range import using_range
 from lsn.errors import InputError
 from lsn.export import InferenceGraph, export_model
 from lsn.filters.loop import clean_lidar
+import lsn.matching.regression as regression
 from lsn.matching import disparity_regression
 
 pytestmark = pytest.mark.filterwarnings(r"ignore:`torch\.jit\.\w+` is deprecated")
@@ -44,9 +45,12 @@ def no_module_trains(module: torch.nn.Module) -> bool:
 
 
 # -- the regression's plain-op path -----------------------------------------------------------
-def test_plain_regression_equals_the_autograd_function(monkeypatch):
-    """The path used while tracing or exporting computes the same values as the
-    autograd.Function (float64, random scores; bit for bit in float32 too)."""
+@pytest.mark.parametrize("band", [regression.EXPORT_BAND_ELEMENTS, 4 * 28 * 16])  # 1; 6 bands
+def test_plain_regression_equals_the_autograd_function(band, monkeypatch):
+    """The path used while tracing or exporting (bands of rows) computes the same values as
+    the autograd.Function (one row at a time): float64, random scores; bit for bit in
+    float32 too."""
+    monkeypatch.setattr(regression, "EXPORT_BAND_ELEMENTS", band)
     g = torch.Generator().manual_seed(0)
     for dtype in (torch.float64, torch.float32):
         cost = (torch.randn(2, 1, 3, 7, 4, generator=g) * 4).to(dtype)
