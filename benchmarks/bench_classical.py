@@ -83,7 +83,8 @@ def opencv_sgbm(max_disparity: int) -> cv2.StereoSGBM:
 
 STAGES = {"census": "census", "cost volume": "census_cost", "guidance": "guide",
           "aggregation": "aggregate", "winners": "winner", "speckle filter": "_speckles"}
-"""Stage -> the function of lsn.classical.census_sgm that does it."""
+"""Stage -> the function of lsn.classical.census_sgm that does it (``census_cost`` calls
+``census``: the cost volume's row is its time without the censuses')."""
 
 
 def stages(matcher: CensusSGM, left: np.ndarray, right: np.ndarray, lidar: np.ndarray,
@@ -102,6 +103,7 @@ def stages(matcher: CensusSGM, left: np.ndarray, right: np.ndarray, lidar: np.nd
     for stage, function in STAGES.items():
         out[stage] = sum(ct for (path, _, name), (_, _, _, ct, _) in stats.items()
                          if name == function and path.endswith("census_sgm.py"))
+    out["cost volume"] -= out["census"]
     out["whole call (profiled)"] = whole
     return out
 

@@ -157,9 +157,7 @@ class CensusSGM:
                           s.guidance_k if lidar is not None else 0.0, s.p2)
         with torch.inference_mode():
             grey = [torch.from_numpy(_grey(x)).to(device) for x in (left, right)]
-            signs = [census(g, s.census_height, s.census_width) for g in grey]
-            cost = census_cost(*signs, count, unit)
-            del signs
+            cost = census_cost(*grey, count, unit, (s.census_height, s.census_width))
             if lidar is not None and s.guidance_k > 0:
                 guide(cost, torch.from_numpy(lidar).to(device), s.guidance_k * unit,
                       s.guidance_c)
@@ -247,44 +245,56 @@ def cost_units(bits: int, paths: int, guidance: float, p2: float) -> int:
     return per_bit * bits
 
 
-def census(grey: Tensor, height: int, width: int) -> Tensor:
+def census(grey: Tensor, height: int, width: int, margins: tuple[int, int] = (0, 0)
+           ) -> Tensor:
     """The census transform as signs: (H, W) grey -> (H, bits, W) float32, entry i +1 where
     neighbour i of the ``height x width`` window (row-major, the centre left out) is darker
-    than the centre, else -1. Neighbours outside the image repeat the border pixel."""
+    than the centre, else -1. Neighbours outside the image repeat the border pixel.
+
+    ``margins`` (left, right): that many columns of zeros on either side, (H, bits,
+    left + W + right), written in place (no copy of the censuses to pad them)."""
     rows, cols = height // 2, width // 2
     padded = torch.nn.functional.pad(grey[None, None], (cols, cols, rows, rows),
                                      mode="replicate")[0, 0]
     h, w = grey.shape
-    out = torch.empty(h, census_bits(height, width), w, dtype=torch.float32,
+    before, after = margins
+    out = torch.empty(h, census_bits(height, width), before + w + after, dtype=torch.float32,
                       device=grey.device)
+    out[..., :before] = 0
+    out[..., before + w:] = 0
+    signs = out[..., before:before + w]
     bit = 0
     for dy in range(height):
         for dx in range(width):
             if dy == rows and dx == cols:
                 continue
-            torch.lt(padded[dy:dy + h, dx:dx + w], grey, out=out[:, bit])
+            torch.lt(padded[dy:dy + h, dx:dx + w], grey, out=signs[:, bit])
             bit += 1
-    return out.mul_(2).sub_(1)
+    signs.mul_(2).sub_(1)
+    return out
 
 
-def census_cost(left: Tensor, right: Tensor, count: int, unit: int) -> Tensor:
-    """The matching cost volume of two censuses (:func:`census`, (H, bits, W) +-1): (H, W,
-    count) int16, ``C(y, x, d) = unit * hamming(left[y, x], right[y, x - d]) / bits``;
-    ``unit`` where ``x - d`` leaves the image.
+def census_cost(left: Tensor, right: Tensor, count: int, unit: int,
+                window: tuple[int, int]) -> Tensor:
+    """The census matching cost volume of two (H, W) grey images: (H, W, count) int16,
+    ``C(y, x, d) = unit * hamming(c_L(y, x), c_R(y, x - d)) / bits`` with ``c`` the
+    :func:`census` of ``window`` (height, width); ``unit`` where ``x - d`` leaves the image.
 
     The Hamming distance of two censuses a, b of ``bits`` signs is ``(bits - a . b) / 2``,
     and the dot products of a row's left pixels with the right pixels 0 to ``count - 1``
     columns to their left are a banded matrix product: blocks of :data:`BLOCK` left pixels
     against the ``BLOCK + count - 1`` right pixels they can match, one batched GEMM a row
-    on strided views of the censuses (no copy), the band read out of each block.
+    on strided views of the censuses (no copy), the band read out of each block. The
+    censuses are made with the zero margins those views read past the image.
     """
-    h, bits, w = left.shape
+    h, w = left.shape
     blocks = -(-w // BLOCK)
     span = BLOCK + count - 1  # right pixels a block of left pixels can match
-    step = unit // bits  # int16 steps per bit
-    a = torch.nn.functional.pad(left, (0, blocks * BLOCK - w))
+    a = census(left, *window, margins=(0, blocks * BLOCK - w))
     # right pixels from column -(count - 1) (0 before the image) to the padded end
-    b = torch.nn.functional.pad(right, (count - 1, blocks * BLOCK - w))
+    b = census(right, *window, margins=(count - 1, blocks * BLOCK - w))
+    bits = a.shape[1]
+    step = unit // bits  # int16 steps per bit
     # step * hamming = step / 2 * (bits - a . b), in the GEMM's epilogue
     offset = torch.full((1, 1, 1), step * bits / 2, device=left.device)
     cost = torch.empty(h, blocks, BLOCK, count, dtype=torch.int16, device=left.device)

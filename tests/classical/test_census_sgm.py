@@ -69,6 +69,11 @@ def test_census_matches_a_per_pixel_reference():
     got = census(torch.from_numpy(grey), 3, 5).numpy()
     assert got.shape == (6, 14, 8)
     np.testing.assert_array_equal(got, brute_census(grey, 3, 5))
+    # with margins: zero columns either side, the same censuses between them
+    wide = census(torch.from_numpy(grey), 3, 5, margins=(3, 2)).numpy()
+    assert wide.shape == (6, 14, 13)
+    np.testing.assert_array_equal(wide[..., 3:11], got)
+    assert not wide[..., :3].any() and not wide[..., 11:].any()
 
 
 def test_cost_is_the_hamming_distance_of_the_censuses():
@@ -76,8 +81,8 @@ def test_cost_is_the_hamming_distance_of_the_censuses():
     left, right = (rng.integers(0, 255, (5, 70)).astype(np.float32) for _ in range(2))
     bits, count = 8, 9
     unit = 3 * bits
-    a, b = (census(torch.from_numpy(g), 3, 3) for g in (left, right))
-    cost = census_cost(a, b, count, unit).numpy()  # 70 columns: two GEMM blocks, one partial
+    cost = census_cost(torch.from_numpy(left), torch.from_numpy(right), count, unit,
+                       (3, 3)).numpy()  # 70 columns: two GEMM blocks, one partial
     ref_a, ref_b = brute_census(left, 3, 3), brute_census(right, 3, 3)
     for y in range(5):
         for x in range(70):
