@@ -55,7 +55,7 @@ class _RowSoftArgmin(torch.autograd.Function):
     def forward(ctx: Any, z: Tensor, rows: list[Row]) -> Tensor:
         ctx.save_for_backward(z)
         ctx.rows = rows
-        return _by_row(z, rows, _mean)
+        return _in_rows(z, rows, _mean)
 
     @staticmethod
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, None]:
@@ -63,7 +63,7 @@ class _RowSoftArgmin(torch.autograd.Function):
         values = torch.arange(z.shape[-1], device=z.device, dtype=z.dtype)
         grad_z = torch.zeros_like(z)
         for r, (i0, i1, lam) in enumerate(ctx.rows):
-            p = _softmax(z, [(i0, i1, lam)])[:, 0]
+            p = _rows_softmax(z, [(i0, i1, lam)])[:, 0]
             # d mean / d logit_k = p_k (k - mean)
             g = p.mul_(values - (p @ values)[..., None]).mul_(grad[:, r, :, None])
             grad_z[:, i0].add_(g, alpha=1 - lam)
@@ -71,7 +71,7 @@ class _RowSoftArgmin(torch.autograd.Function):
         return grad_z, None
 
 
-def _softmax(z: Tensor, rows: list[Row]) -> Tensor:
+def _rows_softmax(z: Tensor, rows: list[Row]) -> Tensor:
     """The distributions over D at these output rows, (B, len(rows), W, D): one row from
     views of its two source rows; several gathered with ``index_select``."""
     if len(rows) == 1:
@@ -106,7 +106,7 @@ def _mean_and_std(p: Tensor, values: Tensor) -> Tensor:
     return torch.stack([mean, _spread_of(mean, p @ values.square())], -1)
 
 
-def _by_row(z: Tensor, rows: list[Row], statistic: Callable[[Tensor, Tensor], Tensor],
+def _in_rows(z: Tensor, rows: list[Row], statistic: Callable[[Tensor, Tensor], Tensor],
             band: int = 1) -> Tensor:
     """``statistic(p, k)`` of the distribution at every output row, (B, H, W): the rows are
     interpolated from the 1/4-height volume ``z`` (B, h, W, D), softmaxed over D and
@@ -117,7 +117,7 @@ def _by_row(z: Tensor, rows: list[Row], statistic: Callable[[Tensor, Tensor], Te
     :data:`EXPORT_BAND_ELEMENTS` values, a few operations for the whole image rather than a
     few per row (the same values)."""
     values = torch.arange(z.shape[-1], device=z.device, dtype=z.dtype)
-    return torch.cat([statistic(_softmax(z, rows[r:r + band]), values)
+    return torch.cat([statistic(_rows_softmax(z, rows[r:r + band]), values)
                       for r in range(0, len(rows), band)], dim=1)
 
 
@@ -162,7 +162,7 @@ def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int
     if (torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()  # is_exporting: torch 2.6+
             or getattr(torch.compiler, "is_exporting", lambda: False)()):
         band = max(1, EXPORT_BAND_ELEMENTS // z[:, 0].numel())
-        return _by_row(z, rows, _mean, band).unsqueeze(1)
+        return _in_rows(z, rows, _mean, band).unsqueeze(1)
     return _RowSoftArgmin.apply(z, rows).unsqueeze(1)
 
 
@@ -197,7 +197,7 @@ def disparity_and_spread(cost: Tensor, size: tuple[int, int], max_disparity: int
     gradients, from one pass of the interpolation and the softmax (each alone makes its
     own): the same values as the two calls (outside autocast). Two (B, 1, H, W) maps, px."""
     with torch.no_grad():
-        both = _by_row(*_width_interpolated(cost, size, max_disparity), _mean_and_std)
+        both = _in_rows(*_width_interpolated(cost, size, max_disparity), _mean_and_std)
     # under bfloat16 autocast the disparity is what the regression gives there, the spread
     # float32 as disparity_spread's
     return both[..., 0].unsqueeze(1), both[..., 1].unsqueeze(1).to(torch.promote_types(
@@ -224,4 +224,4 @@ def disparity_spread(cost: Tensor, size: tuple[int, int], max_disparity: int) ->
         True
     """
     with torch.no_grad():
-        return _by_row(*_width_interpolated(cost, size, max_disparity), _std).unsqueeze(1)
+        return _in_rows(*_width_interpolated(cost, size, max_disparity), _std).unsqueeze(1)
