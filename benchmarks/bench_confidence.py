@@ -1,146 +1,141 @@
-"""Does lsn's confidence rank its errors? Sparsification curves on the real validation scenes.
+"""Does lsn's confidence mean a probability, and does it rank the errors? (issues 14, 30)
 
-For every scene of the validation set (:func:`lsn.data.validation.validation_scenes`) it runs
-:func:`lsn.fuse` at its defaults with ``return_details=True`` and, for each confidence below,
-removes the least confident judged pixels first (0, 5, ..., 95 %) and follows the bad-3 of
-the rest (:func:`lsn.metrics.sparsification`):
+For every version of a validation split (:func:`lsn.merging.fit.split_maps`: the simulated
+Lidar at ``--lines`` and ``--seeds``, the real scans; :func:`lsn.fuse` run once at its defaults,
+cached in ``--cache``), each confidence below is judged on the judged pixels of the disparity it
+belongs to, "right" meaning within 3 px of the truth:
 
-- ``network spread``: the network's own c_net = exp(-sigma / SPREAD_SCALE) alone;
-- ``+ Lidar``: blended with the agreement of the Lidar points the Verify pass kept;
-- ``+ classical``: blended with the agreement of the pixels the classical matcher (the
-  guided census SGM) kept;
-- ``lsn.fuse`` (both: what ``FuseResult.confidence`` is);
-- ``oracle``: the pixels ordered by their true error (the best any confidence can do);
-- ``random``: flat at the scene's bad-3.
+- ``network spread``: c_net = exp(-sigma / 2 px), the network's own (the rule's disparity);
+- ``blend``: the rule's confidence before issue 30 (:func:`lsn.pipeline.confidence.blend`:
+  c_net with the agreement of the kept Lidar and the classical matcher's kept pixels);
+- ``rule``: what ``FuseResult.confidence`` is now at the defaults: the probability of what the
+  rule took, by the shipped merge model through the rule's calibration;
+- ``learned``: the learned merge's own disparity and its calibrated probability.
 
-It prints, per scene and as the mean over scenes, each curve's area (AUC, lower is better)
-and its ratio to the oracle's, and writes the mean curves as a PNG.
+Per confidence: the expected calibration error (ECE, 10 bins, pooled over the versions'
+pixels, each version weighted alike), the area under the sparsification curve (least
+confident removed first, bad-3 of the rest; lower is better) and its ratio to the oracle's
+(pixels ordered by their true error); per merge, bad-3 with a 95% interval over scenes and
+seeds (:mod:`lsn.intervals`) and the learned merge's ratio to the rule. It writes the
+reliability diagram (share right against mean p per bin) as a PNG and the figures as JSON.
 
-    python benchmarks/bench_confidence.py --out docs/confidence.md --plot docs/images/sparsification.png
-    python benchmarks/bench_confidence.py --scenes venus cones --cache /tmp/conf   # reuse runs
+    python benchmarks/bench_confidence.py --split tune --cache runs/merge-cache --seeds 0 1 2
+    python benchmarks/bench_confidence.py --split report --cache runs/merge-cache-report \\
+        --seeds 0 1 2 --json docs/confidence-report.json --plot docs/images/reliability.png
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-import lsn
-from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from lsn.files import atomic_write_bytes
-from lsn.metrics import SPARSIFICATION_STEPS, sparsification
+from lsn.intervals import summary
+from lsn.merging.calibration import WITHIN
+from lsn.merging.evidence import FEATURES
+from lsn.merging.fit import bad3, oracle3, split_maps
+from lsn.merging.learned import choose, load_merge_model, shipped
+from lsn.metrics import expected_calibration_error, reliability, sparsification
 
-VARIANTS = ("network spread", "+ Lidar", "+ classical", "lsn.fuse", "oracle", "random")
-
-
-def fused_maps(scene, cache: Path | None) -> dict[str, np.ndarray]:
-    """What the curves need of one scene's :func:`lsn.fuse` run (cached as .npz in ``cache``):
-    the disparity, c_net, the kept Lidar, the classical matcher's kept pixels, the ground truth, seconds."""
-    path = None if cache is None else cache / (scene.name.replace("/", "_") + ".npz")
-    if path is not None and path.is_file():
-        with np.load(path) as saved:
-            return dict(saved)
-    start = time.perf_counter()
-    r = lsn.fuse(scene.left, scene.right, scene.lidar_left, return_details=True,
-                 progress=False)
-    seconds = time.perf_counter() - start
-    empty = np.zeros_like(r.disparity)
-    maps = {"disparity": r.disparity, "confidence": r.confidence,
-            "network_confidence": r.network_confidence,
-            "lidar_kept": empty if r.lidar_left is None
-            else np.where(r.kept_left, r.lidar_left, 0.0).astype(np.float32),
-            "classical": empty if r.classical is None
-            else np.where(r.classical.valid, r.classical.disparity, 0.0).astype(np.float32),
-            "gt": scene.gt.astype(np.float32), "seconds": np.float64(seconds)}
-    if path is not None:
-        cache.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **maps)
-    return maps
+CONFIDENCES = ("network spread", "blend", "rule", "learned")
+PIXELS = 20000
+"""Judged pixels drawn from each version for the pooled calibration figures."""
 
 
-def curves(maps: dict[str, np.ndarray]) -> dict[str, tuple[np.ndarray, float]]:
-    """Each variant's (curve, AUC) on the judged pixels of one scene."""
-    judged = maps["gt"] > 0
-    d = maps["disparity"]
-    error = np.abs(d - maps["gt"])[judged]
-    own = maps["network_confidence"]
-    lidar = (maps["lidar_kept"], LIDAR_WEIGHT)
-    classical = (maps["classical"], CLASSICAL_WEIGHT)
-    confidences = {"network spread": own, "+ Lidar": blend(own, d, lidar),
-                   "+ classical": blend(own, d, classical), "lsn.fuse": maps["confidence"]}
-    out = {name: sparsification(error, c[judged]) for name, c in confidences.items()}
-    out["oracle"] = sparsification(error, -error)
-    flat = np.full(SPARSIFICATION_STEPS, float((error > 3).mean()))
-    out["random"] = (flat, float(flat.mean()))
-    return out
-
-
-def table(results: dict[str, dict[str, tuple[np.ndarray, float]]],
-          seconds: dict[str, float]) -> str:
-    """The markdown table: AUC per scene and variant, then the mean and the ratios."""
-    head = "| scene | bad-3 | " + " | ".join(VARIANTS) + " | s |"
-    lines = [head, "|" + " --- |" * (len(VARIANTS) + 3)]
-    for scene, r in results.items():
-        lines.append(f"| {scene} | {r['random'][1]:.4f} | "
-                     + " | ".join(f"{r[v][1]:.4f}" for v in VARIANTS)
-                     + f" | {seconds[scene]:.1f} |")
-    mean = {v: float(np.mean([r[v][1] for r in results.values()])) for v in VARIANTS}
-    lines.append(f"| **mean of {len(results)}** | {mean['random']:.4f} | "
-                 + " | ".join(f"**{mean[v]:.4f}**" for v in VARIANTS) + " | |")
-    lines.append("| AUC / oracle's | | " + " | ".join(
-        f"{mean[v] / mean['oracle']:.2f}x" for v in VARIANTS) + " | |")
-    return "\n".join(lines) + "\n"
-
-
-def plot(results: dict[str, dict[str, tuple[np.ndarray, float]]], path: Path) -> None:
-    """The mean curves of every variant as a PNG."""
-    from lsn.io import write_image
-    from lsn.viz import line_plot
-
-    series = {v: np.mean([r[v][0] for r in results.values()], axis=0).tolist()
-              for v in VARIANTS}
-    labels = [f"{100 * k // SPARSIFICATION_STEPS}%" for k in range(SPARSIFICATION_STEPS)]
-    write_image(path, line_plot(series, labels, title=f"Sparsification, mean of "
-                                f"{len(results)} validation scenes",
-                                x_title="least confident pixels removed",
-                                y_title="bad-3 of the rest"))
+def judge(m, model) -> dict:
+    """One version: per confidence its (error, p) at the judged pixels; per merge its bad-3."""
+    judged = m.gt > 0
+    p = model.probabilities(m.features)
+    learned = choose(m.network, m.classical, m.fill, p)
+    learned_conf = model.confidence(p, learned.source, "learned")
+    rule_error = np.abs(m.rule - m.gt)[judged]
+    spread = m.features[..., FEATURES.index("network confidence")]
+    found = {"network spread": (rule_error, spread[judged]),
+             "blend": (rule_error, m.blend[judged]),
+             "rule": (rule_error, model.confidence(p, m.source, "rule")[judged]),
+             "learned": (np.abs(learned.disparity - m.gt)[judged], learned_conf[judged])}
+    bad = {"rule": bad3(m.rule, m.gt), "learned": bad3(learned.disparity, m.gt),
+           "oracle": bad3(oracle3(m), m.gt)}
+    return {"confidences": found, "bad3": bad}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--root", default=None, help="shared data folder (default: lsn's)")
-    parser.add_argument("--scenes", nargs="*", default=None,
-                        help="substrings of the scene names to run (default: all)")
-    parser.add_argument("--cache", type=Path, default=None,
-                        help="keep each scene's lsn.fuse maps here and reuse them")
-    parser.add_argument("--out", type=Path, default=None, help="also write the table here")
-    parser.add_argument("--plot", type=Path, default=None, help="write the mean curves here")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    parser.add_argument("--split", default="tune", choices=("tune", "report"))
+    parser.add_argument("--cache", type=Path, required=True,
+                        help="each version's lsn.fuse maps are kept here (one folder a split)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--lines", type=int, nargs="+", default=[64, 16])
+    parser.add_argument("--weights", default=None, help="a learned merge (default: shipped)")
+    parser.add_argument("--json", type=Path, default=None, help="write the figures here")
+    parser.add_argument("--plot", type=Path, default=None, help="the reliability diagram")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     args = parser.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    from lsn.data.validation import scene_names, validation_scenes
-
-    names = [n for n in scene_names()
-             if not args.scenes or any(s in n for s in args.scenes)]
-    results, seconds = {}, {}
-    for scene in validation_scenes(args.root, names=names):
-        maps = fused_maps(scene, args.cache)
-        results[scene.name] = curves(maps)
-        seconds[scene.name] = float(maps["seconds"])
-        print(f"{scene.name}: " + ", ".join(f"{v} {results[scene.name][v][1]:.4f}"
-                                            for v in VARIANTS), file=sys.stderr, flush=True)
-    text = table(results, seconds)
-    sys.stdout.write(text)
-    if args.out is not None:
-        atomic_write_bytes(args.out, text.encode())
+    torch.set_num_threads(args.threads)
+    model = shipped() if args.weights is None else load_merge_model(args.weights)
+    maps = split_maps(args.split, args.cache, args.lines, args.seeds)
+    rng = np.random.default_rng(0)
+    pooled = {c: ([], []) for c in CONFIDENCES}
+    auc = {c: [] for c in CONFIDENCES + ("oracle rule", "oracle learned")}
+    values: dict[str, dict[str, dict[str, float]]] = {"rule": {}, "learned": {}, "oracle": {}}
+    for m in maps:
+        found = judge(m, model)
+        scene, _, version = m.name.partition("@")
+        for merge, value in found["bad3"].items():
+            values[merge].setdefault(scene, {})[version] = value
+        for name, (error, p) in found["confidences"].items():
+            pick = rng.choice(error.size, min(PIXELS, error.size), replace=False)
+            pooled[name][0].append(error[pick] <= WITHIN)
+            pooled[name][1].append(p[pick])
+            auc[name].append(sparsification(error, p)[1])
+        for merge in ("rule", "learned"):
+            error = found["confidences"][merge][0]
+            auc[f"oracle {merge}"].append(sparsification(error, -error)[1])
+        print(f"{m.name}: " + ", ".join(f"{k} {v:.4f}" for k, v in found["bad3"].items()),
+              file=sys.stderr, flush=True)
+    figures: dict = {"split": args.split, "versions": len(maps),
+                     "scenes": len(values["rule"]), "seeds": args.seeds, "lines": args.lines}
+    for merge in ("rule", "learned", "oracle"):
+        figures[f"bad-3 {merge}"] = summary(values, merge, None if merge == "rule" else "rule")
+    diagram = {}
+    for name in CONFIDENCES:
+        right, p = (np.concatenate(v) for v in pooled[name])
+        mean_p, share, count = reliability(p, right)
+        diagram[name] = share.tolist()
+        oracle = np.mean(auc["oracle learned" if name == "learned" else "oracle rule"])
+        figures[f"confidence {name}"] = {
+            "ece": expected_calibration_error(p, right), "auc": float(np.mean(auc[name])),
+            "auc / oracle": float(np.mean(auc[name]) / oracle),
+            "bins": {"mean p": mean_p.tolist(), "share right": share.tolist(),
+                     "count": count.tolist()}}
+    print(f"\n{args.split} split, {len(maps)} versions of {figures['scenes']} scenes")
+    print("| confidence | ECE | sparsification AUC | AUC / oracle's |\n| --- | --- | --- | --- |")
+    for name in CONFIDENCES:
+        f = figures[f"confidence {name}"]
+        print(f"| {name} | {f['ece']:.4f} | {f['auc']:.4f} | {f['auc / oracle']:.2f}x |")
+    print("\n| merge | bad-3 [95%] | / rule [95%] |\n| --- | --- | --- |")
+    for merge in ("rule", "learned", "oracle"):
+        f = figures[f"bad-3 {merge}"]
+        ratio = (f"{f['ratio']:.2f}x [{f['ratio_low']:.2f}, {f['ratio_high']:.2f}]"
+                 if "ratio" in f else "")
+        print(f"| {merge} | {f['mean']:.4f} [{f['low']:.4f}, {f['high']:.4f}] | {ratio} |")
+    if args.json is not None:
+        atomic_write_bytes(args.json, (json.dumps(figures, indent=1) + "\n").encode())
     if args.plot is not None:
-        plot(results, args.plot)
+        from lsn.io import write_image
+        from lsn.viz import line_plot
+
+        centres = [(k + 0.5) / 10 for k in range(10)]
+        series = {"ideal": centres, **diagram}
+        write_image(args.plot, line_plot(
+            series, [f"{c:.2f}" for c in centres], y_max=1.0,
+            title=f"Reliability, {args.split} split ({len(maps)} versions)",
+            x_title="confidence (bin centre)", y_title="share within 3 px"))
     return 0
 
 

@@ -52,6 +52,7 @@ import torch
 import lsn
 from bench_classical import kitti_frame, median_seconds, opencv_sgbm, peak_mb  # beside this
 from lsn.classical.base import match
+from lsn.merging.learned import rule_confidence
 from lsn.pipeline.confidence import blend, network_confidence
 from lsn.pipeline.confidence_merge import ConfidenceMerge
 from lsn.factory import create_model
@@ -73,14 +74,16 @@ STAGES: dict[str, tuple[Callable[..., Any], ...]] = {
     "classical matcher": (match,),
     "network": (predict,),
     "merge": (ConfidenceMerge.__call__, upsample_disparity),
-    "confidence": (network_confidence, blend, resize_map),
+    "confidence": (network_confidence, rule_confidence, blend, resize_map),
     "model": (create_model,),
 }
 """Stage -> the functions :func:`lsn.fuse` calls for it: checking the inputs (and projecting
 a raw scan), choosing the disparity range, the check of the Lidar that guides the matcher
 (SGBM, ``guide_lidar="checked"``), the classical matcher, the network (the Verify
 pass with ``clean_lidar``), the confidence-aware merge and the upsampling of the outputs to
-the input size, the confidence maps (c_net, the blend of ``return_details``, its resize),
+the input size, the confidence maps (c_net; with ``return_details`` the calibrated probability
+of what the merge took, :func:`~lsn.merging.learned.rule_confidence`, or without a matcher
+the blend; their resize),
 building the network (only when ``lsn.fuse`` is not given one)."""
 
 

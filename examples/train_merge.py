@@ -4,9 +4,12 @@ Every tune scene version (the simulated Lidar at ``--lines`` and ``--seeds``, th
 versions) is run once through :func:`lsn.fuse` (the rule's merge; its maps cached in
 ``--cache``); then, for each tune scene, a :class:`lsn.merging.learned.MergeNet` is trained on
 the other scenes and judged on it (leave-one-scene-out: bad-3 of the rule, the learned merge
-and the oracle, the per-pixel best of the two estimates). Finally one is trained on every
-tune scene and written with its data, settings and figures (``--out``, a safetensors file
-and the JSON beside it). The report split is never read.
+and the oracles, the per-pixel best of the two estimates and of the three candidates). The
+held-out probabilities of what each merge took give the calibration (isotonic, per source:
+:func:`lsn.merging.fit.calibration`), and their expected calibration error before it is
+printed. Finally one is trained on every tune scene and written with its data, settings,
+calibration and figures (``--out``, a safetensors file and the JSON beside it). The report
+split is never read.
 
     python examples/train_merge.py --out lsn/weights/merge-learned.safetensors
     python examples/train_merge.py --raw 2   # + every 2nd kitti_raw_train frame (sparse labels)
@@ -16,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import pickle
 import time
 from pathlib import Path
 
@@ -25,18 +27,11 @@ import torch
 
 from lsn.data import sample_data_dir
 from lsn.data.kitti import KittiRaw
-from lsn.data.validation import holdout_scenes, validation_scenes
-from lsn.merging.fit import leave_one_scene_out, samples, scene_maps, train
-
-
-def _cached(cache: Path, key: str, make) -> object:
-    path = cache / (key.replace("/", "_") + ".pkl")
-    if path.is_file():
-        return pickle.loads(path.read_bytes())
-    found = make()
-    path.write_bytes(pickle.dumps(found))
-    print(f"{key}: mapped", flush=True)
-    return found
+from lsn.data.validation import holdout_scenes
+from lsn.merging.calibration import apply
+from lsn.merging.fit import (cached, calibration, leave_one_scene_out, samples, scene_maps,
+                             split_maps, train)
+from lsn.metrics import expected_calibration_error
 
 
 def raw_maps(args: argparse.Namespace) -> list:
@@ -49,31 +44,13 @@ def raw_maps(args: argparse.Namespace) -> list:
     maps = []
     for index in range(0, len(data), args.raw):
         name = f"train/{data.frames[index].name}"
-        maps.append(_cached(Path(args.cache), name, lambda: _frame_maps(data, index, name)))
+        maps.append(cached(args.cache, name, lambda: _frame_maps(data, index, name)))
     return maps
 
 
 def _frame_maps(data, index, name):
     scene = holdout_scenes(data, index, real_lines=(64,), name=name)[0]
     return scene_maps(scene)
-
-
-def cached_maps(args: argparse.Namespace) -> list:
-    maps = []
-    cache = Path(args.cache)
-    cache.mkdir(parents=True, exist_ok=True)
-    for i, seed in enumerate(args.seeds):
-        for scene in validation_scenes(split="tune", lines=args.lines, seed=seed):
-            if scene.seed is None and i > 0:
-                continue  # a real scan has one version
-            maps.append(_cached(cache, f"{scene.name}_{seed}", lambda: _named(scene, seed)))
-    return maps
-
-
-def _named(scene, seed: int):
-    found = scene_maps(scene)
-    found.name = f"{scene.name}#{seed}" if scene.seed is not None else scene.name
-    return found
 
 
 def by_scene(rows: dict, key: str) -> float:
@@ -100,22 +77,36 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    maps = cached_maps(args)
+    maps = split_maps("tune", args.cache, args.lines, args.seeds)
     extra = raw_maps(args)
     settings = {"hidden": args.hidden, "steps": args.steps, "pixels_per_version": args.pixels}
     started = time.perf_counter()
-    rows = leave_one_scene_out(maps, args.pixels, extra, hidden=args.hidden, steps=args.steps)
-    print("| version | rule | learned | oracle |\n| --- | --- | --- | --- |")
+    held_out = leave_one_scene_out(maps, args.pixels, extra, hidden=args.hidden,
+                                   steps=args.steps)
+    rows = held_out.rows
+    kinds = ("rule", "learned", "oracle", "oracle3")
+    print("| version | " + " | ".join(kinds) + " |\n|" + " --- |" * (len(kinds) + 1))
     for version, row in rows.items():
-        print(f"| {version} | {row['rule']:.4f} | {row['learned']:.4f} | {row['oracle']:.4f} |")
-    figures = {k: by_scene(rows, k) for k in ("rule", "learned", "oracle")}
-    gap = figures["rule"] - figures["oracle"]
+        print(f"| {version} | " + " | ".join(f"{row[k]:.4f}" for k in kinds) + " |")
+    figures = {k: by_scene(rows, k) for k in kinds}
+    gap = figures["rule"] - figures["oracle3"]
     figures["gap closed"] = (figures["rule"] - figures["learned"]) / gap if gap > 0 else 0.0
     print(f"\nleave-one-scene-out, mean bad-3 over {len({v.partition('@')[0] for v in rows})} "
-          f"tune scenes: rule {figures['rule']:.4f}, learned {figures['learned']:.4f}, oracle "
-          f"{figures['oracle']:.4f}; gap to the oracle closed: {figures['gap closed']:.0%} "
+          f"tune scenes: " + ", ".join(f"{k} {figures[k]:.4f}" for k in kinds)
+          + f"; gap to the 3-candidate oracle closed: {figures['gap closed']:.0%} "
           f"({time.perf_counter() - started:.0f} s)")
-    out = {"figures": figures, "versions": rows, "settings": settings,
+    curves = calibration(held_out)
+    for merge, sources in held_out.taken.items():
+        p = np.concatenate([np.concatenate(v[0]) for v in sources.values()])
+        right = np.concatenate([np.concatenate(v[1]) for v in sources.values()])
+        fitted = np.concatenate([apply(np.concatenate(v[0]), curves[merge][name])
+                                 if name in curves[merge] else np.concatenate(v[0])
+                                 for name, v in sources.items()])
+        figures[f"ece {merge} raw"] = expected_calibration_error(p, right)
+        figures[f"ece {merge} calibrated (in sample)"] = expected_calibration_error(fitted, right)
+        print(f"{merge}: held-out ECE raw {figures[f'ece {merge} raw']:.4f}, calibrated on the "
+              f"same pixels {figures[f'ece {merge} calibrated (in sample)']:.4f}")
+    out = {"figures": figures, "versions": rows, "settings": settings, "calibration": curves,
            "data": {"split": "tune", "lines": args.lines, "seeds": args.seeds,
                     "versions": [m.name for m in maps],
                     "training frames": [m.name for m in extra]}}

@@ -319,3 +319,49 @@ def sparsification(error: object, confidence: object, *, threshold: float = 3.0,
     kept = [max(1, int(round(n * (1 - k / steps)))) for k in range(int(steps))]
     curve = np.array([kept_bad[m - 1] / m for m in kept])
     return curve, float(curve.mean())
+
+
+CALIBRATION_BINS = 10
+"""Equal-width bins of a reliability diagram and its expected calibration error."""
+
+
+def reliability(confidence: object, right: object, *, bins: int = CALIBRATION_BINS
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The reliability diagram of a probability: ``(mean p, share right, count)`` per bin.
+
+    Args:
+        confidence: (N,) or any shape, a probability in [0, 1] that each pixel is right.
+        right: the same shape, whether it is (bool or 0/1; e.g. within 3 px of the truth).
+        bins: equal-width bins of [0, 1]; an empty bin gives nan, nan, 0.
+
+    Returns:
+        Three (bins,) float64 arrays.
+    """
+    p = np.asarray(confidence, np.float64).ravel()
+    right = np.asarray(right, np.float64).ravel()
+    if p.shape != right.shape:
+        raise InputError(f"right: expected the shape of confidence {p.shape}, got {right.shape}")
+    if p.size == 0 or not np.isfinite(p).all() or p.min() < 0 or p.max() > 1:
+        raise InputError("confidence: expected at least one finite probability, all in [0, 1]")
+    if int(bins) != bins or bins < 1:
+        raise InputError(f"bins: expected a whole number >= 1, got {bins!r}")
+    index = np.minimum((p * bins).astype(int), bins - 1)
+    count = np.bincount(index, minlength=bins).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_p = np.bincount(index, p, bins) / count
+        share = np.bincount(index, right, bins) / count
+    return mean_p, share, count
+
+
+def expected_calibration_error(confidence: object, right: object, *,
+                               bins: int = CALIBRATION_BINS) -> float:
+    """ECE (Naeini et al., AAAI 2015): the mean over pixels of |share right - mean p| of
+    their bin of :func:`reliability`; 0 for a calibrated probability.
+
+    Example:
+        >>> round(expected_calibration_error([0.9] * 4 + [0.1], [1, 1, 1, 0, 0], bins=2), 6)
+        0.14
+    """
+    mean_p, share, count = reliability(confidence, right, bins=bins)
+    filled = count > 0
+    return float((count[filled] * np.abs(share - mean_p)[filled]).sum() / count.sum())

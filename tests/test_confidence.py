@@ -173,29 +173,37 @@ def test_predict_confidence_rises_where_the_lidar_agrees():
 
 # -- fuse ----------------------------------------------------------------------------------
 def test_fuse_details_carry_a_confidence(pair):  # noqa: F811
+    """With a classical matcher, the calibrated probability of what the rule took; without
+    one, the blend of c_net and the kept Lidar's agreement."""
+    from lsn.merging.evidence import evidence
+    from lsn.merging.learned import shipped
+
     left, right, lidar = pair
-    r = lsn.fuse(left, right, lidar, model=FUSE_TINY, pretrained=False, progress=False,
-                 return_details=True)
+    kw = dict(model=FUSE_TINY, pretrained=False, progress=False, return_details=True)
+    r = lsn.fuse(left, right, lidar, guide_lidar="raw", **kw)
     assert r.confidence.shape == left.shape[:2] and r.confidence.dtype == np.float32
     assert (r.confidence >= 0).all() and (r.confidence <= 1).all()
     assert r.network_confidence.shape == left.shape[:2]
-    # the module's formula, pixel by pixel, from the maps the result reports:
-    # c = (c_net + w_l a_l + w_s a_s) / (1 + w_l + w_s), a = exp(-|d - m| / 2 px), at the kept
-    # Lidar points and at the classical matcher's kept pixels
-    from lsn.pipeline.confidence import AGREEMENT_SCALE, CLASSICAL_WEIGHT, LIDAR_WEIGHT
+    model = shipped()
+    features, _ = evidence(r.network, r.classical, left, right, r.network_confidence, lidar)
+    p = model.probabilities(features)
+    np.testing.assert_allclose(r.confidence, model.confidence(p, r.source, "rule"), atol=1e-5)
+    assert "rule" in model.calibration  # the shipped weights carry the rule's calibration
+    # the module's formula, pixel by pixel, without a matcher:
+    # c = (c_net + w_l a_l) / (1 + w_l), a = exp(-|d - m| / 2 px), at the kept Lidar points
+    from lsn.pipeline.confidence import AGREEMENT_SCALE, LIDAR_WEIGHT
 
+    r = lsn.fuse(left, right, lidar, classical=None, **kw)
     d = r.disparity.astype(np.float64)
     kept = np.where(r.kept_left, r.lidar_left, 0.0)
-    sure = np.where(r.classical.valid, r.classical.disparity, 0.0)
     total = r.network_confidence.astype(np.float64).copy()
     weights = np.ones_like(total)
-    for measured, weight in ((kept, LIDAR_WEIGHT), (sure, CLASSICAL_WEIGHT)):
-        for y, x in zip(*np.nonzero(measured > 0)):
-            total[y, x] += weight * np.exp(-abs(d[y, x] - measured[y, x]) / AGREEMENT_SCALE)
-            weights[y, x] += weight
+    for y, x in zip(*np.nonzero(kept > 0)):
+        total[y, x] += LIDAR_WEIGHT * np.exp(-abs(d[y, x] - kept[y, x]) / AGREEMENT_SCALE)
+        weights[y, x] += LIDAR_WEIGHT
     np.testing.assert_allclose(r.confidence, total / weights, atol=1e-5)
     # and it is not c_net alone: the measurements moved it where they exist
-    assert np.abs(r.confidence - r.network_confidence)[(kept > 0) | (sure > 0)].max() > 1e-3
+    assert np.abs(r.confidence - r.network_confidence)[kept > 0].max() > 1e-3
 
 
 # -- sparsification ------------------------------------------------------------------------

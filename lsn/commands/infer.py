@@ -12,9 +12,13 @@ Outputs, one file per frame under ``--out`` (the frame's name is the left image'
     OUT/disparity/NAME.png   KITTI 16-bit disparity (px x 256, 0 = no value), the input's size
     OUT/depth/NAME.png       KITTI 16-bit depth (m x 256, 0 = no value), where focal and
                              baseline are known (a calibration file, or --focal and --baseline)
+    OUT/depth_sigma/NAME.png KITTI 16-bit depth uncertainty (m x 256) beside the depth:
+                             sigma_Z = Z^2 sigma_d / (f B), sigma_d the Gaussian sigma that
+                             the confidence implies (lsn.merging.calibration.disparity_sigma)
     OUT/confidence/NAME.png  16-bit grey confidence of the disparity: round(c x 65535) for c in
                              [0, 1] (lsn.io.read_confidence_png reads it),
-                             every pixel, whatever --min-confidence
+                             every pixel, whatever --min-confidence; with a classical matcher
+                             the calibrated probability that the pixel is within 3 px
     OUT/color/NAME.png       colour preview of the disparity (turbo; no value = black), under
                              a title, over a colour bar in px
     OUT/pointcloud/NAME.ply  with --pointcloud: the fused depth as coloured points, binary

@@ -38,7 +38,8 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
     import numpy as np
     import torch
 
-    from lsn.data.geometry import disparity_to_depth
+    from lsn.data.geometry import depth_sigma, disparity_to_depth
+    from lsn.merging.calibration import disparity_sigma
     from lsn.io import (PNG_MAX, as_map, to_uint8, write_confidence_png, write_depth_png,
                         write_disparity_png, write_image)
     from lsn.pointcloud import disparity_to_camera_points, write_ply
@@ -60,6 +61,13 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
     if c is not None:
         paths["confidence"] = out / "confidence" / f"{name}.png"
         write_confidence_png(paths["confidence"], c)
+    if c is not None and depth is not None:
+        sigma = depth_sigma(torch.from_numpy(d).to(torch.float64),
+                            torch.from_numpy(disparity_sigma(c)).to(torch.float64),
+                            focal, baseline, doffs).numpy()
+        paths["depth_sigma"] = out / "depth_sigma" / f"{name}.png"
+        write_depth_png(paths["depth_sigma"], np.where(depth <= PNG_MAX, np.minimum(
+            sigma, PNG_MAX), 0.0))
     paths["color"] = out / "color" / f"{name}.png"
     top = max(float(d.max()), 1.0) if max_disparity is None else float(max_disparity)
     kept = "" if c is None or min_confidence <= 0 else f", confidence >= {min_confidence:g}"
@@ -79,17 +87,17 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
     return paths
 
 
-OUTPUT_KINDS = ("disparity", "depth", "confidence", "color", "pointcloud")
+OUTPUT_KINDS = ("disparity", "depth", "depth_sigma", "confidence", "color", "pointcloud")
 
 
 def outputs_complete(out: Path, frame: Frame, args: argparse.Namespace) -> bool:
     """Whether every output this run would write for ``frame`` is there (each file is
     written atomically, so one that exists is whole): disparity, confidence and colour,
-    depth where the camera is known (a calibration or --focal), the point cloud with
-    --pointcloud."""
+    depth and its sigma where the camera is known (a calibration or --focal), the point cloud
+    with --pointcloud."""
     kinds = ["disparity", "confidence", "color"]
     if frame.calib is not None or args.focal is not None:
-        kinds.append("depth")
+        kinds += ["depth", "depth_sigma"]
     if args.pointcloud:
         kinds.append("pointcloud")
     return all((out / kind / f"{frame.name}.{'ply' if kind == 'pointcloud' else 'png'}"

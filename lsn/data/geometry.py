@@ -132,6 +132,23 @@ def disparity_to_depth(disparity: Tensor, focal: float, baseline: float, doffs: 
                        torch.zeros_like(disparity))
 
 
+def depth_sigma(disparity: Tensor, disparity_sigma: Tensor, focal: float, baseline: float,
+                doffs: float = 0.0) -> Tensor:
+    """The depth's standard deviation, m, from the disparity's, px, to first order:
+    ``sigma_Z = Z^2 sigma_d / (f B)`` with ``Z = f B / (D + doffs)``; 0 where ``D <= 0``.
+
+    Example:
+        >>> depth_sigma(torch.tensor([10.0]), torch.tensor([1.0]), 100.0, 0.5)  # Z = 5 m
+        tensor([0.5000])
+    """
+    depth = disparity_to_depth(disparity, focal, baseline, doffs)
+    sigma = check_floating(check_tensor(disparity_sigma, "disparity_sigma"), "disparity_sigma")
+    if sigma.shape != depth.shape:
+        raise InputError(f"disparity_sigma: expected the disparity's shape {tuple(depth.shape)}"
+                         f", got {tuple(sigma.shape)}")
+    return depth * depth * sigma / (focal * baseline)
+
+
 def _check_camera(focal: float, baseline: float) -> None:
     if not (float(focal) > 0 and float(baseline) > 0):
         raise InputError(f"focal, baseline: expected positive numbers (px, m), got "

@@ -17,8 +17,8 @@ from lsn.pipeline.confidence_merge import grey_image, matching_cost
 
 FEATURES = ("network", "classical", "classical valid", "gap", "network confidence",
             "classical confidence", "network cost", "classical cost", "cost gap",
-            "image gradient", "network roughness", "fill gap", "lidar distance",
-            "lidar gap network", "lidar gap classical")
+            "image gradient", "network roughness", "fill gap", "fill cost", "fill cost gap",
+            "lidar distance", "lidar gap network", "lidar gap classical", "lidar gap fill")
 """The evidence's channels, in order."""
 
 LIDAR_REACH = 10.0
@@ -62,12 +62,20 @@ def evidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarra
         far = distance > LIDAR_REACH
         lidar_net = np.where(far, 5.0, _gap(nearest, network))
         lidar_cls = np.where(far | ~valid, 5.0, _gap(nearest, d_cls))
+        lidar_fill = np.where(far, 5.0, _gap(nearest, fill))
         distance = np.minimum(distance, LIDAR_REACH) / LIDAR_REACH
     else:
-        distance, lidar_net, lidar_cls = (np.full(shape, v, np.float32) for v in (1.0, 5.0, 5.0))
+        distance, lidar_net, lidar_cls, lidar_fill = (np.full(shape, v, np.float32)
+                                                      for v in (1.0, 5.0, 5.0, 5.0))
+    cost_fill = _cost(matching_cost(*grey, fill))
     channels = [network / 100.0, d_cls / 100.0, valid, np.where(valid, _gap(network, d_cls), 5.0),
                 network_confidence, np.where(valid, classical.confidence, 0.0), cost_net,
                 cost_cls, np.clip(cost_cls - cost_net, -4.0, 4.0), np.minimum(gradient, 4.0),
-                np.minimum(roughness, 5.0), _gap(fill, network), distance, lidar_net, lidar_cls]
+                np.minimum(roughness, 5.0), _gap(fill, network), cost_fill,
+                np.clip(cost_fill - cost_net, -4.0, 4.0), distance, lidar_net, lidar_cls,
+                lidar_fill]
     assert len(channels) == len(FEATURES)
-    return np.stack([np.asarray(c, np.float32) for c in channels], -1), fill
+    out = np.empty(shape + (len(FEATURES),), np.float32)
+    for index, channel in enumerate(channels):
+        out[..., index] = channel
+    return out, fill

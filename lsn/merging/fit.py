@@ -2,42 +2,78 @@
 
 :func:`scene_maps` runs :func:`lsn.fuse` once on a scene (the rule's merge, every detail kept)
 and keeps what a merge sees and the truth; :func:`samples` draws pixels of those maps with
-their labels ("the network is within 3 px", "the classical matcher is"); :func:`train` fits a
-:class:`~lsn.merging.learned.MergeNet` to them (full-batch Adam, binary cross-entropy, the
-classical label only where the matcher has a value); :func:`leave_one_scene_out` trains once
-per scene on the others and judges that scene, so that no scene judges a model it trained.
+their labels ("the network is within 3 px", "the classical matcher is", "its fill is");
+:func:`train` fits a :class:`~lsn.merging.learned.MergeNet` to them (full-batch Adam, binary
+cross-entropy, the classical label only where the matcher has a value);
+:func:`leave_one_scene_out` trains once per scene on the others and judges that scene, so that
+no scene judges a model it trained, and keeps the held-out probabilities of what each merge
+took, from which :func:`calibration` fits the curves of :mod:`lsn.merging.calibration`.
 """
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass
-from typing import Any, Sequence
+from pathlib import Path
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
 
 from lsn.classical.base import ClassicalDisparity
+from lsn.merging.calibration import WITHIN, Table, isotonic
 from lsn.merging.evidence import FEATURES, evidence
-from lsn.merging.learned import MergeNet, choose, probabilities
-from lsn.pipeline.fusion import GUIDE_LIDAR, checked_lidar
+from lsn.merging.learned import SOURCES, MergeModel, MergeNet, choose
+from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
+from lsn.config.registries import MERGES
+from lsn.pipeline.confidence_merge import Merged
+from lsn.pipeline.fusion import GUIDE_LIDAR, MERGE, checked_lidar
 from lsn.random_state import seeded
-
-WITHIN = 3.0
-"""px: an estimate is right where it is within this of the truth (bad-3's rule)."""
 
 
 @dataclass
 class SceneMaps:
-    """One scene version as a merge sees it, with its truth; every array (H, W)."""
+    """One scene version as a merge sees it, with its truth; every array (H, W), px.
+
+    ``features`` and ``fill`` (:func:`~lsn.merging.evidence.evidence`) are computed from the
+    stored inputs, and again after unpickling (they are not pickled), so that a cache of maps
+    outlives a change of :data:`~lsn.merging.evidence.FEATURES`.
+    """
 
     name: str
     scene: str
-    features: np.ndarray  # (H, W, F)
     network: np.ndarray
+    network_confidence: np.ndarray
     classical: ClassicalDisparity
-    fill: np.ndarray
-    rule: np.ndarray  # lsn.fuse's own merge
-    gt: np.ndarray    # px, 0 = unknown
+    left: np.ndarray   # uint8, the pair at the merge's size
+    right: np.ndarray
+    lidar: np.ndarray | None  # the (checked) Lidar that guided, 0 = no point
+    rule: np.ndarray    # lsn.fuse's own merge
+    source: np.ndarray  # what the rule took (Merged.source)
+    blend: np.ndarray   # the rule's confidence before issue 30 (lsn.pipeline.confidence.blend)
+    gt: np.ndarray      # 0 = unknown
+    features: np.ndarray | None = None  # (H, W, F)
+    fill: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.features is None:
+            self.features, self.fill = evidence(self.network, self.classical, self.left,
+                                                self.right, self.network_confidence, self.lidar)
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "features": None, "fill": None}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.__post_init__()
+
+
+def _unscored_rule(*args: Any, **kwargs: Any) -> Merged:
+    """lsn.fuse's default merge with a placeholder confidence (zeros): the maps a merge model
+    trains on must not depend on the shipped merge model that scores the rule."""
+    merged = MERGES.build(MERGE)(*args, **kwargs)
+    merged.confidence = np.zeros(merged.disparity.shape, np.float32)
+    return merged
 
 
 def scene_maps(scene: Any, **fuse_options: Any) -> SceneMaps:
@@ -46,34 +82,89 @@ def scene_maps(scene: Any, **fuse_options: Any) -> SceneMaps:
     maps are those its merge sees)."""
     import lsn
 
+    fuse_options.setdefault("merge", _unscored_rule)
     result = lsn.fuse(scene.left, scene.right, scene.lidar_left, return_details=True,
                       progress=False, **fuse_options)
     lidar = result.lidar_left  # as lsn.fuse hands it to its merge: the Lidar that guided
     if lidar is not None and fuse_options.get("guide_lidar", GUIDE_LIDAR) == "checked":
         lidar = checked_lidar(scene.left, scene.right, result.range.max_disparity, lidar)
-    features, fill = evidence(result.network, result.classical, scene.left, scene.right,
-                              result.network_confidence, lidar)
     gt = np.nan_to_num(np.asarray(scene.gt, np.float32), nan=0.0, posinf=0.0)
-    return SceneMaps(scene.name, scene.name.partition("@")[0], features, result.network,
-                     result.classical, fill, result.disparity, np.maximum(gt, 0.0))
+    kept = None if result.kept_left is None else np.where(result.kept_left, result.lidar_left, 0)
+    sure = np.where(result.classical.valid, result.classical.disparity, 0.0)
+    old = blend(result.network_confidence, result.disparity, (kept, LIDAR_WEIGHT),
+                (sure, CLASSICAL_WEIGHT))
+    return SceneMaps(scene.name, scene.name.partition("@")[0], result.network,
+                     result.network_confidence, result.classical, scene.left, scene.right,
+                     lidar, result.disparity, result.source, old, np.maximum(gt, 0.0))
+
+
+def cached(cache: str | Path, key: str, make: Callable[[], SceneMaps]) -> SceneMaps:
+    """``make()``, kept as ``cache/KEY.pkl`` (written atomically) and read from there next
+    time: the maps of one version are computed once."""
+    from lsn.files import atomic_write_bytes
+
+    path = Path(cache) / (key.replace("/", "_") + ".pkl")
+    if path.is_file():
+        return pickle.loads(path.read_bytes())
+    found = make()
+    atomic_write_bytes(path, pickle.dumps(found))
+    print(f"{key}: mapped", flush=True)
+    return found
+
+
+def split_maps(split: str, cache: str | Path, lines: Sequence[int] = (64, 16),
+               seeds: Sequence[int] = (0,)) -> list[SceneMaps]:
+    """:class:`SceneMaps` of every version of a validation split
+    (:func:`lsn.data.validation.validation_scenes`: the simulated Lidar at ``lines`` and
+    ``seeds``, a real scan's versions once), named ``scene@version#seed``, cached in
+    ``cache``."""
+    from lsn.data.validation import validation_scenes
+
+    maps = []
+    for i, seed in enumerate(seeds):
+        for scene in validation_scenes(split=split, lines=list(lines), seed=seed):
+            if scene.seed is None and i > 0:
+                continue  # a real scan has one version
+
+            def make(scene=scene, seed=seed) -> SceneMaps:
+                found = scene_maps(scene)
+                if scene.seed is not None:
+                    found.name = f"{scene.name}#{seed}"
+                return found
+
+            maps.append(cached(cache, f"{scene.name}_{seed}", make))
+    return maps
+
+
+def candidates(m: SceneMaps) -> np.ndarray:
+    """(H, W, 3) the three candidates' disparities, in the order of :data:`SOURCES` (the
+    classical one 0 where it has no value)."""
+    return np.stack([m.network, np.where(m.classical.valid, m.classical.disparity, 0.0),
+                     m.fill], -1)
+
+
+def rights(m: SceneMaps) -> np.ndarray:
+    """(H, W, 3) whether each candidate is within 3 px of the truth (False where it has no
+    value; meaningful where ``gt > 0``)."""
+    right = np.abs(candidates(m) - m.gt[..., None]) <= WITHIN
+    right[..., 1] &= m.classical.valid
+    return right
 
 
 def samples(maps: Sequence[SceneMaps], pixels: int = 20000, seed: int = 0
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(x, labels, mask)``: up to ``pixels`` judged pixels of each version, (N, F) evidence,
-    (N, 2) labels (network within 3 px, classical within 3 px) and (N, 2) which labels count
-    (the classical one only where the matcher has a value)."""
+    (N, 3) labels (each of :data:`SOURCES` within 3 px) and (N, 3) which labels count (the
+    classical one only where the matcher has a value)."""
     rng = np.random.default_rng(seed)
     xs, ys, ms = [], [], []
     for m in maps:
         judged = np.flatnonzero(m.gt.ravel() > 0)
         pick = rng.choice(judged, min(pixels, judged.size), replace=False)
-        gt = m.gt.ravel()[pick]
         valid = m.classical.valid.ravel()[pick]
         xs.append(m.features.reshape(-1, len(FEATURES))[pick])
-        ys.append(np.stack([np.abs(m.network.ravel()[pick] - gt) <= WITHIN,
-                            np.abs(m.classical.disparity.ravel()[pick] - gt) <= WITHIN], 1))
-        ms.append(np.stack([np.ones_like(valid), valid], 1))
+        ys.append(rights(m).reshape(-1, len(SOURCES))[pick])
+        ms.append(np.stack([np.ones_like(valid), valid, np.ones_like(valid)], 1))
     return tuple(torch.from_numpy(np.concatenate(v).astype(np.float32)) for v in (xs, ys, ms))
 
 
@@ -112,24 +203,63 @@ def oracle(network: np.ndarray, classical: ClassicalDisparity | None, gt: np.nda
     return np.where(better, classical.disparity, network)
 
 
-def merged(net: MergeNet, m: SceneMaps) -> tuple[np.ndarray, np.ndarray]:
-    """``(disparity, confidence)`` of the learned merge on one version."""
-    out = choose(m.network, m.classical, m.fill, probabilities(net, m.features))
-    return out.disparity, out.confidence
+def oracle3(m: SceneMaps) -> np.ndarray:
+    """The per-pixel best of the three candidates (the network, the classical disparity where
+    valid, its fill where not): the ceiling of :func:`~lsn.merging.learned.choose`."""
+    error = np.abs(candidates(m) - m.gt[..., None])
+    error[..., 1][~m.classical.valid] = np.inf
+    error[..., 2][m.classical.valid] = np.inf
+    return np.take_along_axis(candidates(m), error.argmin(-1)[..., None], -1)[..., 0]
+
+
+@dataclass
+class HeldOut:
+    """What :func:`leave_one_scene_out` found: ``rows`` (version -> {"rule", "learned",
+    "oracle", "oracle3"}: bad-3) and ``taken`` (merge -> source -> (raw p, right) of judged
+    pixels, each version's scored by the model that did not train on its scene)."""
+
+    rows: dict[str, dict[str, float]]
+    taken: dict[str, dict[str, tuple[list[np.ndarray], list[np.ndarray]]]]
 
 
 def leave_one_scene_out(maps: Sequence[SceneMaps], pixels: int = 20000,
-                        extra: Sequence[SceneMaps] = (), **train_options: Any
-                        ) -> dict[str, dict[str, float]]:
-    """version -> {"rule": bad-3, "learned": bad-3, "oracle": bad-3} with the learned merge
-    trained on every other scene of ``maps`` and on ``extra`` (training frames, never judged;
-    all versions of the scene left out together; ``pixels`` samples of each version)."""
-    out = {}
+                        extra: Sequence[SceneMaps] = (), **train_options: Any) -> HeldOut:
+    """The learned merge trained on every other scene of ``maps`` and on ``extra`` (training
+    frames, never judged; all versions of the scene left out together; ``pixels`` samples of
+    each version), judged on each scene, with the rule beside it (:class:`HeldOut`)."""
+    rows: dict[str, dict[str, float]] = {}
+    taken = {merge: {s: ([], []) for s in SOURCES} for merge in ("rule", "learned")}
+    rng = np.random.default_rng(0)
     for scene in dict.fromkeys(m.scene for m in maps):
         kept = [m for m in maps if m.scene != scene] + list(extra)
-        net = train(*samples(kept, pixels), **train_options)
+        model = MergeModel(train(*samples(kept, pixels), **train_options))
         for m in (m for m in maps if m.scene == scene):
-            learned, _ = merged(net, m)
-            out[m.name] = {"rule": bad3(m.rule, m.gt), "learned": bad3(learned, m.gt),
-                           "oracle": bad3(oracle(m.network, m.classical, m.gt), m.gt)}
+            p = model.probabilities(m.features)
+            learned = choose(m.network, m.classical, m.fill, p)
+            rows[m.name] = {"rule": bad3(m.rule, m.gt), "learned": bad3(learned.disparity, m.gt),
+                            "oracle": bad3(oracle(m.network, m.classical, m.gt), m.gt),
+                            "oracle3": bad3(oracle3(m), m.gt)}
+            judged = np.flatnonzero(m.gt.ravel() > 0)
+            pick = rng.choice(judged, min(pixels, judged.size), replace=False)
+            right = rights(m).reshape(-1, len(SOURCES))[pick]
+            flat_p = p.reshape(-1, len(SOURCES))[pick]
+            for merge, source in (("rule", m.source), ("learned", learned.source)):
+                source = source.ravel()[pick]
+                for index, name in enumerate(SOURCES):
+                    where = source == index
+                    taken[merge][name][0].append(flat_p[where, index])
+                    taken[merge][name][1].append(right[where, index])
+    return HeldOut(rows, taken)
+
+
+def calibration(held_out: HeldOut, least: int = 200) -> dict[str, Table]:
+    """merge -> source -> the isotonic curve of its held-out (p, right) (a source taken on
+    fewer than ``least`` sampled pixels keeps its raw p)."""
+    out: dict[str, Table] = {}
+    for merge, sources in held_out.taken.items():
+        out[merge] = {}
+        for name, (p, right) in sources.items():
+            p, right = np.concatenate(p), np.concatenate(right)
+            if p.size >= least:
+                out[merge][name] = isotonic(p, right)
     return out

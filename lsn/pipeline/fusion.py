@@ -31,6 +31,7 @@ from lsn.build import build_filter
 from lsn.classical.base import ClassicalDisparity, match
 from lsn.pipeline.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_scores,
                             network_confidence)
+from lsn.merging.learned import rule_confidence  # and registers "learned"
 from lsn.pipeline import confidence_merge as _merges  # noqa: F401  (registers "confidence")
 from lsn.pipeline.disparity_range import DisparityRange, round_up16, using_range
 from lsn.errors import InputError
@@ -95,10 +96,14 @@ class FuseResult:
 
     Attributes:
         disparity: (H, W) float32 dense left disparity: the merge.
-        confidence: (H, W) float32 in [0, 1], of ``disparity``: the merge's own probability
-            that the pixel is within 3 px where the merge gives one (``merge="learned"``);
-            else (the rule) :mod:`lsn.pipeline.confidence`'s, the network's spread blended
-            with the agreement of the kept Lidar points and of the classical matcher's pixels.
+        confidence: (H, W) float32 in [0, 1], of ``disparity``: the probability that the
+            pixel is within 3 px of the truth, calibrated on the tune split's held-out scenes
+            (:mod:`lsn.merging.calibration`): the merge's own where it gives one
+            (``merge="learned"``), else that of the estimate the merge took by the shipped
+            :class:`~lsn.merging.learned.MergeModel` through the rule's calibration
+            (:func:`~lsn.merging.learned.rule_confidence`); with no classical matcher
+            (``classical=None``) :mod:`lsn.pipeline.confidence`'s blend of the network's
+            spread and the kept Lidar points' agreement (not a calibrated probability).
         network: (H, W) float32, the network's own disparity before the merge.
         network_confidence: (H, W) float32 in [0, 1], the network's own confidence c_net
             (the spread of its distribution alone, :mod:`lsn.pipeline.confidence`).
@@ -111,7 +116,7 @@ class FuseResult:
         classical: the classical matcher's result (H, W) (resized by the nearest pixel
             from the working scale), or None when off.
         source: (H, W) uint8, what each pixel of the merge took
-            (:data:`lsn.pipeline.confidence_merge.NETWORK` or ``CLASSICAL``).
+            (:data:`lsn.pipeline.confidence_merge.NETWORK`, ``CLASSICAL`` or ``FILL``).
         range: the disparity range the network ran with (:mod:`lsn.pipeline.disparity_range`).
         records: the adaptation's per-step log records (loss terms, kept/removed counts).
     """
@@ -338,12 +343,15 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                                              lidar_full.cpu()).mask_left[0, 0].numpy()
         lidar_input = lidar_full[0, 0].cpu().numpy()
         lidar_kept = np.where(kept, lidar_input, 0.0)
-    own_confidence = _map_at(own_confidence, size)
+    own_confidence_small, own_confidence = own_confidence, _map_at(own_confidence, size)
     sure = None if found is None else np.where(classical_maps.valid,
                                                 classical_maps.disparity, 0.0)
+    if merged.confidence is None and found is not None:  # the rule's choice, scored
+        merged.confidence = rule_confidence(own, found, pair[0], pair[1], own_confidence_small,
+                                            guide, merged.source)
     confidence = (_map_at(merged.confidence, size) if merged.confidence is not None else
                   blend(own_confidence, disparity, (lidar_kept, LIDAR_WEIGHT),
-                        (sure, CLASSICAL_WEIGHT)))  # the merge's own probability, if it has one
+                        (sure, CLASSICAL_WEIGHT)))  # the network's, without a matcher
     return FuseResult(disparity=disparity, confidence=confidence, network=network,
                       network_confidence=own_confidence, lidar_left=lidar_input,
                       kept_left=kept, classical=classical_maps,

@@ -82,6 +82,15 @@ def test_infer_with_a_lidar_disparity_png(shared, run_lsn, model_args, tmp_path)
     ok = (d > 2) & (z > 0)
     assert ok.mean() > 0.5
     assert np.allclose(z[ok], 721.5 * 0.54 / d[ok], rtol=0.02, atol=0.01)
+    # beside it the depth's sigma: Z^2 sigma_d / (f B), sigma_d from the confidence
+    from lsn.io import read_confidence_png
+    from lsn.merging.calibration import disparity_sigma
+
+    sigma = read_raw_image(tmp_path / "out2" / "depth_sigma" / "000001.png") / 256.0
+    c = read_confidence_png(tmp_path / "out2" / "confidence" / "000001.png")
+    want = z * z * disparity_sigma(c) / (721.5 * 0.54)
+    fits = ok & (want < 200)
+    assert np.allclose(sigma[fits], want[fits], rtol=0.03, atol=0.01)
 
 
 def test_infer_folder(run_lsn, model_args, small_pair, tmp_path):

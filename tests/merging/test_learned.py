@@ -47,24 +47,54 @@ def test_evidence_against_brute_force():
     assert f["lidar gap network"][0, 0] == 5.0  # beyond the reach: nothing said
 
 
-def test_choose_takes_the_likelier_and_fills_where_neither_is_likely():
+def test_choose_takes_the_likeliest_of_three():
     network = np.array([[1.0, 2.0, 3.0, 4.0]], np.float32)
     found = classical(np.array([[10.0, 20.0, 0.0, 0.0]]), [[1, 1, 0, 0]])
     fill = np.full((1, 4), 9.0, np.float32)
-    p = np.array([[[0.9, 0.2], [0.3, 0.8], [0.7, 0.9], [0.2, 0.9]]], np.float32)
+    # p of the network, the classical value, the fill; the fill counts only in holes, the
+    # classical value only where valid
+    p = np.array([[[0.9, 0.2, 0.95], [0.3, 0.8, 0.1], [0.7, 0.9, 0.6], [0.2, 0.9, 0.4]]],
+                 np.float32)
     out = choose(network, found, fill, p)
     assert out.disparity.tolist() == [[1.0, 20.0, 3.0, 9.0]]
     assert out.source.tolist() == [[NETWORK, CLASSICAL, NETWORK, FILL]]
-    np.testing.assert_allclose(out.confidence, [[0.9, 0.8, 0.7, 0.2]])
+    np.testing.assert_allclose(out.confidence, [[0.9, 0.8, 0.7, 0.4]])
     # without a Lidar (fill_holes) every hole takes the fill, as the rule does
     assert choose(network, found, fill, p, fill_holes=True).disparity.tolist() == \
         [[1.0, 20.0, 9.0, 9.0]]
+    # no classical value anywhere: nothing to fill from, the network everywhere
+    none = classical(np.zeros((1, 4)), [[0, 0, 0, 0]])
+    assert choose(network, none, fill, p).source.tolist() == [[NETWORK] * 4]
+
+
+def test_oracle3_and_rights_against_brute_force():
+    from lsn.merging.fit import SceneMaps, oracle3, rights
+
+    rng = np.random.default_rng(0)
+    shape = (6, 7)
+    gt = rng.uniform(1, 30, shape).astype(np.float32)
+    network = gt + rng.normal(0, 4, shape).astype(np.float32)
+    valid = rng.random(shape) < 0.6
+    found = classical(gt + rng.normal(0, 4, shape), valid)
+    fill = (gt + rng.normal(0, 4, shape)).astype(np.float32)
+    zeros = np.zeros(shape, np.float32)
+    m = SceneMaps("s@64", "s", network, zeros, found, zeros.astype(np.uint8),
+                  zeros.astype(np.uint8), None, network, zeros.astype(np.uint8), zeros, gt,
+                  features=np.zeros(shape + (len(FEATURES),), np.float32), fill=fill)
+    best, right = oracle3(m), rights(m)
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            options = [network[i, j], found.disparity[i, j] if valid[i, j] else fill[i, j]]
+            assert best[i, j] == min(options, key=lambda v: abs(v - gt[i, j]))
+            assert right[i, j, 0] == (abs(network[i, j] - gt[i, j]) <= 3)
+            assert right[i, j, 1] == (valid[i, j] and abs(found.disparity[i, j] - gt[i, j]) <= 3)
+            assert right[i, j, 2] == (abs(fill[i, j] - gt[i, j]) <= 3)
 
 
 def test_training_learns_which_estimate_is_right():
     gen = torch.Generator().manual_seed(0)
     x = torch.randn(4000, len(FEATURES), generator=gen)
-    labels = torch.stack([x[:, 0] > 0, x[:, 1] > 0.5], 1).float()
+    labels = torch.stack([x[:, 0] > 0, x[:, 1] > 0.5, x[:, 2] < 0], 1).float()
     mask = torch.ones_like(labels)
     mask[::2, 1] = 0  # the classical label counts only where given
     net = train(x, labels, mask, steps=200)
@@ -94,3 +124,9 @@ def test_fuse_with_a_learned_merge_reports_its_probability(tmp_path):
     np.testing.assert_array_equal(result.disparity[took], result.classical.disparity[took])
     with pytest.raises(ValueError, match="weights: expected a learned merge's safetensors file"):
         LearnedMerge(str(tmp_path / "missing.safetensors"))
+    # weights of another shape (issue 30's first, two-output merge) are refused by name
+    old = {k: v for k, v in net.state_dict().items()}
+    old["layers.4.weight"], old["layers.4.bias"] = old["layers.4.weight"][:2], old["layers.4.bias"][:2]
+    save_file({k: v.contiguous() for k, v in old.items()}, str(tmp_path / "old.safetensors"))
+    with pytest.raises(ValueError, match="is not a learned merge of 3 outputs"):
+        LearnedMerge(str(tmp_path / "old.safetensors"))
