@@ -31,11 +31,12 @@ from lsn.factory import create_model, list_models  # noqa: E402
 from lsn.pipeline.inference import PredictResult, predict  # noqa: E402
 from lsn.pipeline.fusion import FuseResult, fuse  # noqa: E402
 from lsn import merging  # noqa: E402,F401  (the learned merge: registers "learned")
+from lsn.rig import Rig, read_rig  # noqa: E402  (your own rig: OpenCV, Kalibr, ROS)
 
 __all__ = [
     "CLASSICAL", "COMPLETION", "ENCODERS", "FILTERS", "LOSSES", "MATCHING", "MERGES", "FILTER_PRESETS", "LOSS_PRESETS",
     "MODEL_PRESETS", "CheckpointError", "FuseResult", "InputError", "InputTypeError",
-    "PredictResult",
+    "PredictResult", "Rig", "read_rig",
     "LsnError", "ModelSpec", "PluginError", "RegistryError", "Spec", "SpecError",
     "UnknownComponentError", "__version__", "build_filter", "build_loss", "build_model",
     "create_model", "fuse", "list_models", "model_spec", "predict",

@@ -370,8 +370,13 @@ def read_points(path: PathLike) -> np.ndarray:
     """A point cloud as float32 ``(N, 4)`` (x, y, z metres, reflectance) or ``(N, 3)``.
 
     ``.bin``: KITTI Velodyne format, float32 rows of 4. ``.npy``: an N x 3 or N x 4 array.
+    ``.pcd``, ``.ply``, ``.las``, ``.laz``: :mod:`lsn.lidar_files` (optional extras).
     """
     path = _existing(path)
+    from lsn.lidar_files import SUFFIXES, read_scan
+
+    if path.suffix.lower() in SUFFIXES:
+        return read_scan(path)
     if path.suffix.lower() == ".npy":
         points = np.load(path, allow_pickle=False)
     else:

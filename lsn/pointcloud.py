@@ -182,7 +182,16 @@ def camera_points_to_disparity(points: Any, focal: float, baseline: float, cx: f
 
 
 # -- PLY ----------------------------------------------------------------------------------------
-def write_ply(path: PathLike, points: Any, colors: Any, confidence: Any = None) -> None:
+FRAME_COMMENTS = {
+    "rectified": "rectified left camera frame, x right, y down, z forward, metres",
+    "camera": "unrectified reference camera frame (the rig's left camera), metres",
+    "lidar": "Lidar frame, metres",
+}
+"""The PLY's comment line for each frame of :meth:`lsn.data.calibration.Calibration.points_to`."""
+
+
+def write_ply(path: PathLike, points: Any, colors: Any, confidence: Any = None, *,
+              frame: str = "rectified") -> None:
     """Write coloured points as a binary little-endian PLY file, atomically.
 
     The file holds one ``vertex`` element with the properties ``float x, y, z`` and
@@ -202,6 +211,7 @@ def write_ply(path: PathLike, points: Any, colors: Any, confidence: Any = None) 
         points: ``(N, 3)`` X, Y, Z metres, finite (stored as float32).
         colors: ``(N, 3)`` RGB, uint8 (or integers in 0..255, or floats in [0, 1], rounded).
         confidence: optional ``(N,)`` per-point confidence in [0, 1] (stored as float32).
+        frame: the points' frame, named in the header's comment (:data:`FRAME_COMMENTS`).
 
     Raises:
         InputError / InputTypeError naming the argument: wrong shapes, lengths that differ,
@@ -247,7 +257,7 @@ def write_ply(path: PathLike, points: Any, colors: Any, confidence: Any = None) 
     if confidence is not None:
         rows["confidence"] = conf
     header = ["ply", "format binary_little_endian 1.0",
-              "comment lsn: rectified left camera frame, x right, y down, z forward, metres",
+              f"comment lsn: {FRAME_COMMENTS[frame]}",
               f"element vertex {count}"]
     header += [f"property {'float' if dtype[name].kind == 'f' else 'uchar'} {name}"
                for name in dtype.names]

@@ -131,11 +131,12 @@ class LoadedFrame:
 
 
 def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, principal=None,
-               where: str = "") -> LoadedFrame:
+               where: str = "", rig=None) -> LoadedFrame:
     """Read one frame (:class:`LoadedFrame`). A scan with a calibration stays raw points for
     :func:`lsn.fuse` to project, unless a right Lidar PNG is given: then its left map is
     projected here. ``principal`` is ``(cx, cy)`` for ``focal`` / ``baseline`` (default:
-    the image centre)."""
+    the image centre). With a ``rig`` (:class:`lsn.rig.Rig`) the pair is raw: it is
+    rectified, and the rig's rectified calibration is the frame's."""
     import torch
 
     from lsn.data.folder import POINT_SUFFIXES
@@ -150,10 +151,18 @@ def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, princ
         raise UsageError(f"{right_name}: expected the size of the left image "
                          f"{size_text(*left.shape[:2])}, got {size_text(*right.shape[:2])} "
                          f"({frame.right})")
+    if rig is not None:
+        try:
+            left, right = rig.rectify(left, right)
+        except ValueError as error:
+            raise UsageError(f"--rig: {where}{error}") from None
     height, width = left.shape[:2]
     points = frame.lidar is not None and frame.lidar.suffix.lower() in POINT_SUFFIXES
     lidar_name = f"{where}lidar" if where else "--lidar"
-    calibration = None
+    calibration = None if rig is None else rig.calibration
+    if points and rig is not None and rig.T_lidar_to_left is None:
+        raise UsageError(f"{lidar_name}: a point cloud needs the rig's Lidar extrinsic "
+                         f"(T_lidar_to_left in the rig file, or --lidar-extrinsic)")
     if frame.calib is not None:
         calibration = read_calibration_arg(frame.calib, f"{where}calib" if where else "--calib",
                                            cameras, need_lidar=points)

@@ -85,9 +85,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "points/*.bin, calib.txt or calib/NAME.txt (lsn.data.StereoFolder's "
                         "layout)")
     parser.add_argument("--lidar", default=None,
-                        help="the pair's Lidar: a Velodyne scan (.bin float32 x,y,z,r or .npy "
-                        "N x 3|4; needs --calib) or a left-view disparity map as a KITTI "
-                        "16-bit PNG (px x 256, 0 = no point)")
+                        help="the pair's Lidar: a scan (.bin float32 x,y,z,r, .npy N x 3|4, "
+                        ".pcd, .ply, .las/.laz; needs --calib or --rig) or a left-view "
+                        "disparity map as a KITTI 16-bit PNG (px x 256, 0 = no point)")
     parser.add_argument("--lidar-right", default=None,
                         help="the right view's Lidar disparity PNG (default: projected from "
                         "the scan, or the left map forward-warped)")
@@ -95,6 +95,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="calibration: a KITTI object/odometry/raw file, a KITTI raw date "
                         "folder, or lsn's format (P_left, P_right, T_velo_to_cam); projects "
                         "the scan and gives depth")
+    parser.add_argument("--rig", default=None,
+                        help="instead of --calib, for unrectified images: the rig's calibration "
+                        "(an OpenCV YAML with K1 D1 K2 D2 R T, a Kalibr camchain, or the left "
+                        "camera's ROS CameraInfo YAML with --rig-right); each pair is "
+                        "rectified first (lsn.rig)")
+    parser.add_argument("--rig-right", default=None,
+                        help="the right camera's ROS CameraInfo YAML, with --rig")
+    parser.add_argument("--lidar-extrinsic", default=None, metavar="FILE",
+                        help="with --rig: the Lidar -> left camera transform (12 or 16 numbers, "
+                        "or KITTI's calib_velo_to_cam.txt), if the rig file has none")
     parser.add_argument("--focal", type=float, default=None,
                         help="focal length in px for depth, without a calibration file")
     parser.add_argument("--baseline", type=float, default=None,
@@ -128,6 +138,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="principal point of the left camera in px, for --pointcloud with "
                         "--focal and --baseline (default: the image centre; a calibration "
                         "gives its own)")
+    parser.add_argument("--points-frame", choices=("rectified", "camera", "lidar"),
+                        default="rectified",
+                        help="the point cloud's frame: the rectified left camera (default), the "
+                        "unrectified one the calibration's Lidar transform ends in (a rig's "
+                        "left camera; KITTI's camera 0), or the Lidar's")
     parser.add_argument("--max-depth", type=float, default=80.0,
                         help="points farther than this are left out of the point cloud, m "
                         "(default: 80, KITTI's range)")
@@ -147,6 +162,24 @@ def _max_disparity(value: str) -> float | str | None:
         raise UsageError(f"--max-disparity: expected 'auto', 'model' or a positive number of "
                          f"px, got {value!r}")
     return number
+
+
+def _rig(args: argparse.Namespace, frames: list[Frame]):
+    """The :class:`lsn.rig.Rig` of ``--rig`` (None without), checked against the options."""
+    if args.rig is None:
+        for option in ("rig_right", "lidar_extrinsic"):
+            if getattr(args, option) is not None:
+                raise UsageError(f"--{option.replace('_', '-')}: only with --rig")
+        return None
+    if args.calib is not None or any(frame.calib is not None for frame in frames):
+        raise UsageError("--rig: the rig's calibration replaces --calib (and a folder's "
+                         "calib files): give one")
+    if args.focal is not None:
+        raise UsageError("--rig: the rig gives the focal length and baseline; drop --focal")
+    from lsn.rig import read_rig
+
+    return read_rig(existing(args.rig, "--rig"), existing(args.rig_right, "--rig-right"),
+                    lidar=existing(args.lidar_extrinsic, "--lidar-extrinsic"))
 
 
 def _check_output_options(args: argparse.Namespace) -> None:
@@ -190,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--focal, --baseline: expected both, positive (px, m), got "
                          f"{args.focal}, {args.baseline}")
     _check_output_options(args)
+    rig = _rig(args, frames)
     max_disparity = _max_disparity(args.max_disparity)
     device = apply_runtime_options(args)
     folder = args.folder is not None
@@ -198,11 +232,14 @@ def run(args: argparse.Namespace) -> int:
     def load(frame: Frame) -> LoadedFrame:
         where = f"frame {frame.name!r}: " if folder else ""
         loaded = load_frame(frame, cameras=cameras, focal=args.focal, baseline=args.baseline,
-                            principal=args.principal, where=where)
+                            principal=args.principal, where=where, rig=rig)
         if args.pointcloud and loaded.camera is None:
             raise UsageError(f"--pointcloud: {where}needs the camera's focal length and "
                              "baseline: give --calib (a calibration file) or --focal and "
                              "--baseline")
+        if args.points_frame != "rectified" and loaded.calibration is None:
+            raise UsageError(f"--points-frame {args.points_frame}: {where}needs a calibration "
+                             "(--calib or --rig) to leave the rectified camera's frame")
         return loaded
 
     out = Path(args.out)
@@ -311,7 +348,8 @@ def _write(out: Path, frame: Frame, loaded: LoadedFrame, result, args: argparse.
     """Write one frame's outputs and print its line (in the writer thread)."""
     cloud = None
     if args.pointcloud:
-        cloud = CloudOptions(loaded.left, loaded.principal, args.max_depth)
+        cloud = CloudOptions(loaded.left, loaded.principal, args.max_depth,
+                             loaded.calibration, args.points_frame)
     paths = write_outputs(out, frame.name, result.disparity, loaded.camera, args.color_max,
                           confidence=result.confidence, min_confidence=args.min_confidence,
                           cloud=cloud)

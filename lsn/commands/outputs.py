@@ -14,11 +14,15 @@ from lsn.commands.frames import Frame
 @dataclass
 class CloudOptions:
     """What ``--pointcloud`` needs beside the disparity: the left image's colours (uint8
-    ``H x W x 3``), the principal point ``(cx, cy)`` px, and the farthest depth kept, m."""
+    ``H x W x 3``), the principal point ``(cx, cy)`` px, the farthest depth kept, m, and the
+    frame of the points (:meth:`lsn.data.calibration.Calibration.points_to`, with its
+    calibration; "rectified" needs none)."""
 
     colors: object
     principal: tuple[float, float]
     max_depth: float = 80.0
+    calibration: object = None
+    frame: str = "rectified"
 
 
 def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *,
@@ -81,9 +85,12 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
         keep = (depth > 0) & (depth <= cloud.max_depth)
         points = disparity_to_camera_points(d, focal, baseline, *cloud.principal, doffs,
                                             mask=keep)
+        if cloud.frame != "rectified":
+            points = cloud.calibration.points_to(points, cloud.frame)
         colors = to_uint8(cloud.colors)[keep]
         paths["pointcloud"] = out / "pointcloud" / f"{name}.ply"
-        write_ply(paths["pointcloud"], points, colors, None if c is None else c[keep])
+        write_ply(paths["pointcloud"], points, colors, None if c is None else c[keep],
+                  frame=cloud.frame)
     return paths
 
 

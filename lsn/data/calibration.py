@@ -27,7 +27,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Literal, Sequence
 
 import numpy as np
 
@@ -35,6 +35,12 @@ from lsn.errors import InputError
 from lsn.sides import Side
 
 PathLike = str | os.PathLike
+
+PointFrame = Literal["rectified", "camera", "lidar"]
+"""Where :meth:`Calibration.points_to` puts points: the rectified left camera (lsn's outputs),
+the unrectified reference camera, the Lidar."""
+
+POINT_FRAMES = ("rectified", "camera", "lidar")
 
 #: The calibration files :func:`read_calibration` reads, for messages.
 CALIBRATION_FORMATS = ("P_left/P_right (lsn), P2/P3 with R0_rect (KITTI object), P2/P3 with "
@@ -140,6 +146,31 @@ class Calibration:
         Its third output row is the point's depth ``d`` in that camera, metres.
         """
         return self.projection(view) @ self.velo_to_rect
+
+
+    def points_to(self, points: object, frame: PointFrame) -> np.ndarray:
+        """(N, 3) points of the rectified left camera's frame (what lsn's point clouds are
+        in: :func:`lsn.pointcloud.disparity_to_camera_points`, metres) in ``frame``:
+
+        - ``"rectified"``: unchanged;
+        - ``"camera"``: the unrectified reference camera, the one ``T_velo_to_cam`` ends in
+          (a rig's physical left camera; KITTI's camera 0): the left camera's offset in
+          ``P_left``'s 4th column added back, then ``R_rect^T``;
+        - ``"lidar"``: the Lidar's frame, the inverse of ``T_velo_to_cam`` after that.
+        """
+        p = np.asarray(points, np.float64)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise InputError(f"points: expected (N, 3) metres, got shape {p.shape}")
+        if frame == "rectified":
+            return p
+        if frame not in POINT_FRAMES:
+            raise InputError(f"frame: expected one of {', '.join(POINT_FRAMES)}, got {frame!r}")
+        offset = np.linalg.solve(self.P_left[:, :3], self.P_left[:, 3])  # left cam in the ref
+        camera = (p + offset) @ self.R_rect  # R_rect^T x, row vectors
+        if frame == "camera":
+            return camera
+        inverse = np.linalg.inv(self.T_velo_to_cam)
+        return camera @ inverse[:3, :3].T + inverse[:3, 3]
 
 
 def pinhole_calibration(focal: float, baseline: float, principal_point: tuple[float, float], *,

@@ -39,7 +39,7 @@ from lsn.config.registries import DATASETS
 PathLike = str | os.PathLike
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".ppm", ".bmp", ".tif", ".tiff")
-POINT_SUFFIXES = (".bin", ".npy")
+POINT_SUFFIXES = (".bin", ".npy", ".pcd", ".ply", ".las", ".laz")
 """Lidar point files :func:`lsn.io.read_points` reads: KITTI's float32 x 4 ``.bin``, ``.npy``."""
 
 

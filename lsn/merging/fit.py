@@ -15,7 +15,7 @@ from __future__ import annotations
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 import torch
@@ -112,21 +112,18 @@ def cached(cache: str | Path, key: str, make: Callable[[], SceneMaps]) -> SceneM
     return found
 
 
-def split_maps(split: str, cache: str | Path, lines: Sequence[int] = (64, 16),
-               seeds: Sequence[int] = (0,)) -> list[SceneMaps]:
-    """:class:`SceneMaps` of every version of a validation split
-    (:func:`lsn.data.validation.validation_scenes`: the simulated Lidar at ``lines`` and
-    ``seeds``, a real scan's versions once), named ``scene@version#seed``, cached in
-    ``cache``."""
-    from lsn.data.validation import validation_scenes
-
+def version_maps(scenes: Callable[[int], Iterable[Any]], cache: str | Path,
+                 seeds: Sequence[int] = (0,)) -> list[SceneMaps]:
+    """:class:`SceneMaps` of every scene version ``scenes(seed)`` gives for each of ``seeds``
+    (e.g. ``lambda seed: validation_scenes(split="tune", seed=seed)``; a real scan's
+    versions, ``seed`` None, once), named ``scene@version#seed``, cached in ``cache``."""
     maps = []
     for i, seed in enumerate(seeds):
-        for scene in validation_scenes(split=split, lines=list(lines), seed=seed):
+        for scene in scenes(seed):
             if scene.seed is None and i > 0:
                 continue  # a real scan has one version
 
-            def make(scene=scene, seed=seed) -> SceneMaps:
+            def make(scene: Any = scene, seed: int = seed) -> SceneMaps:
                 found = scene_maps(scene)
                 if scene.seed is not None:
                     found.name = f"{scene.name}#{seed}"

@@ -1,0 +1,269 @@
+"""A :class:`~lsn.rig.rig.Rig` from the files rigs are calibrated into.
+
+:func:`read_rig` reads
+
+- an **OpenCV** ``cv2.FileStorage`` file (YAML, XML or JSON) as a stereo calibration script
+  writes it: ``K1``, ``D1``, ``K2``, ``D2``, ``R``, ``T`` (``x_r = R x_l + T``, the unit of
+  ``T`` is the file's; lsn assumes metres), the raw size as ``image_width`` and
+  ``image_height`` (or ``image_size`` / ``imageSize`` as OpenCV's (W, H)), and optionally
+  ``T_lidar_to_left`` (4 x 4 or 3 x 4) and the rectification asked for (``alpha``,
+  ``rectified_width`` and ``rectified_height``, ``rectified_camera`` [f, cx, cy], ``R1`` and
+  ``R2``: :class:`~lsn.rig.rig.Rig`'s options). :func:`write_rig` writes this format.
+- a **Kalibr** camchain (``camchain.yaml``: ``cam0``, ``cam1`` with ``intrinsics`` [fu, fv,
+  pu, pv], ``distortion_model: radtan``, ``distortion_coeffs``, ``resolution`` [W, H] and
+  ``cam1.T_cn_cnm1``, the transform from cam0 to cam1).
+- a pair of **ROS** ``sensor_msgs/CameraInfo`` YAMLs (``camera_calibration``'s
+  ``left.yaml`` and ``right.yaml``: ``camera_matrix``, ``distortion_coefficients``,
+  ``rectification_matrix`` R1 / R2, ``projection_matrix`` P1 / P2 with ``P2[0, 3] = -f B``):
+  the stereo R, T are those of the rectification, ``R = R2^T R1``, ``T = -R2^T (B, 0, 0)``,
+  and the rectification (R1, R2, f, cx, cy) is ROS's own, so the images match
+  ``stereo_image_proc``'s.
+
+Kalibr's and ROS's files are plain YAML that OpenCV's reader refuses (block sequences at the
+key's indentation): they need PyYAML, an optional extra (``pip install 'lsn[rig]'``).
+
+A Lidar extrinsic (``lidar=``) is a 4 x 4 (or 3 x 4) array, a text file of 12 or 16
+numbers, a KITTI ``calib_velo_to_cam.txt`` (``R:``, ``T:``), or a key ``T_lidar_to_left`` of
+the rig file; it maps Lidar points to the physical left camera's frame, metres.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lsn.errors import InputError
+from lsn.rig.rig import Rig
+
+PathLike = str | os.PathLike
+
+RIG_FORMATS = ("an OpenCV FileStorage file (K1, D1, K2, D2, R, T, image_width, image_height)",
+               "a Kalibr camchain (cam0, cam1 with T_cn_cnm1)",
+               "a ROS CameraInfo YAML with right= the right camera's")
+
+
+def _yaml(path: Path) -> dict:
+    try:
+        import yaml
+    except ImportError:
+        raise InputError(f"rig: {str(path)!r} is plain YAML (Kalibr or ROS), which needs PyYAML: "
+                         f"pip install 'lsn[rig]'") from None
+    try:
+        with open(path) as handle:
+            text = handle.read()
+        # OpenCV's "%YAML:1.0" header is not YAML 1.1's directive
+        found = yaml.safe_load(text.replace("%YAML:1.0", "%YAML 1.1", 1))
+    except yaml.YAMLError as error:
+        raise InputError(f"rig: {str(path)!r} is not readable YAML ({error})") from None
+    if not isinstance(found, dict):
+        raise InputError(f"rig: {str(path)!r}: expected a mapping at the top, got "
+                         f"{type(found).__name__}")
+    return found
+
+
+def _opencv(path: Path) -> dict[str, Any] | None:
+    """The file's top-level numbers by OpenCV's reader, or None where it cannot parse it."""
+    import cv2
+
+    try:
+        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError):
+        return None
+    try:
+        if not storage.isOpened():
+            return None
+        root = storage.root()
+        out: dict[str, Any] = {}
+        for key in root.keys():
+            node = root.getNode(key)
+            if node.isMap():
+                mat = node.mat()  # an !!opencv-matrix; another mapping is not a number
+                if mat is not None:
+                    out[key] = mat
+            elif node.isSeq():
+                out[key] = [node.at(i).real() for i in range(node.size())]
+            elif node.isReal() or node.isInt():
+                out[key] = node.real()
+        return out
+    except cv2.error:  # parsed, but not OpenCV's kind of file (a ROS CameraInfo's mappings)
+        return None
+    finally:
+        storage.release()
+
+
+def _matrix_of(value: Any, rows: int, cols: int, name: str) -> np.ndarray:
+    """A ROS-style ``{rows, cols, data}`` or a nested list as a (rows, cols) array."""
+    if isinstance(value, dict):
+        value = value.get("data")
+    array = np.asarray(value, np.float64)
+    if array.size != rows * cols:
+        raise InputError(f"{name}: expected {rows} x {cols} numbers, got {array.size}")
+    return array.reshape(rows, cols)
+
+
+def read_extrinsic(value: Any) -> np.ndarray:
+    """A 4 x 4 Lidar -> left camera transform from an array, a text file of 12 or 16 numbers,
+    or a KITTI ``calib_velo_to_cam.txt``."""
+    if isinstance(value, (str, os.PathLike)):
+        path = Path(value)
+        if not path.is_file():
+            raise InputError(f"lidar: expected a Lidar extrinsic file, got {str(path)!r} "
+                             f"(not found)")
+        from lsn.data.calibration import parse_calibration_text
+
+        keys = parse_calibration_text(path)
+        if "R" in keys and "T" in keys:
+            value = np.hstack([keys["R"].reshape(3, 3), keys["T"].reshape(3, 1)])
+        else:
+            try:
+                value = np.loadtxt(path, dtype=np.float64, comments="#", delimiter=None)
+            except ValueError as error:
+                raise InputError(f"lidar: {str(path)!r}: expected 12 or 16 numbers or KITTI's "
+                                 f"R: and T: lines ({error})") from None
+    array = np.asarray(value, np.float64)
+    if array.size not in (12, 16):
+        raise InputError(f"lidar: expected a 3 x 4 or 4 x 4 transform (12 or 16 numbers), got "
+                         f"{array.size}")
+    array = array.reshape(-1, 4)
+    return np.vstack([array[:3], [0.0, 0.0, 0.0, 1.0]])
+
+
+def _from_opencv_keys(found: dict[str, Any], path: Path, options: dict) -> Rig:
+    missing = [k for k in ("K1", "D1", "K2", "D2", "R", "T") if k not in found]
+    if missing:
+        raise InputError(f"rig: {str(path)!r} lacks {', '.join(missing)}; expected "
+                         f"{RIG_FORMATS[0]}")
+    if "image_width" in found and "image_height" in found:
+        size = (int(found["image_height"]), int(found["image_width"]))
+    else:
+        wh = next((found[k] for k in ("image_size", "imageSize", "size") if k in found), None)
+        if wh is None:
+            raise InputError(f"rig: {str(path)!r} lacks the image size (image_width and "
+                             f"image_height, or image_size as (W, H))")
+        w, h = np.ravel(wh)[:2]
+        size = (int(h), int(w))
+    lidar = found.get("T_lidar_to_left")
+    if lidar is not None:
+        options.setdefault("T_lidar_to_left", read_extrinsic(lidar))
+    # what write_rig adds: the rectification asked for
+    if "rectified_width" in found and "rectified_height" in found:
+        options.setdefault("rectified_size", (int(found["rectified_height"]),
+                                              int(found["rectified_width"])))
+    if "rectified_camera" in found:
+        options.setdefault("rectified_camera", tuple(np.ravel(found["rectified_camera"])[:3]))
+    if "alpha" in found:
+        options.setdefault("alpha", float(found["alpha"]))
+    if "R1" in found and "R2" in found:
+        options.setdefault("rectification", (np.asarray(found["R1"]).reshape(3, 3),
+                                             np.asarray(found["R2"]).reshape(3, 3)))
+    return Rig(np.asarray(found["K1"]).reshape(3, 3), found["D1"],
+               np.asarray(found["K2"]).reshape(3, 3), found["D2"],
+               np.asarray(found["R"]).reshape(3, 3), found["T"], size, **options)
+
+
+def _from_kalibr(found: dict, path: Path, options: dict) -> Rig:
+    cams = []
+    for name in ("cam0", "cam1"):
+        cam = found[name]
+        if cam.get("camera_model", "pinhole") != "pinhole" or cam.get(
+                "distortion_model", "radtan") not in ("radtan", "none"):
+            raise InputError(f"rig: {str(path)!r} {name}: expected Kalibr's pinhole camera with "
+                             f"radtan distortion (what OpenCV's model is), got "
+                             f"{cam.get('camera_model')}-{cam.get('distortion_model')}")
+        fu, fv, pu, pv = (float(v) for v in cam["intrinsics"])
+        w, h = (int(v) for v in cam["resolution"])
+        cams.append((np.array([[fu, 0, pu], [0, fv, pv], [0, 0, 1]]),
+                     cam.get("distortion_coeffs", [0, 0, 0, 0]), (h, w)))
+    if "T_cn_cnm1" not in found["cam1"]:
+        raise InputError(f"rig: {str(path)!r}: cam1 lacks T_cn_cnm1 (cam0 -> cam1)")
+    transform = _matrix_of(found["cam1"]["T_cn_cnm1"], 4, 4, "cam1.T_cn_cnm1")
+    return Rig(cams[0][0], cams[0][1], cams[1][0], cams[1][1], transform[:3, :3],
+               transform[:3, 3], cams[0][2], **options)
+
+
+def _from_ros(left: dict, right: dict, path: Path, options: dict) -> Rig:
+    K1 = _matrix_of(left["camera_matrix"], 3, 3, "camera_matrix")
+    K2 = _matrix_of(right["camera_matrix"], 3, 3, "right camera_matrix")
+    D1 = np.ravel(_matrix_of(left["distortion_coefficients"], 1,
+                             len(np.ravel(left["distortion_coefficients"]["data"])), "D"))
+    D2 = np.ravel(_matrix_of(right["distortion_coefficients"], 1,
+                             len(np.ravel(right["distortion_coefficients"]["data"])), "D"))
+    R1 = _matrix_of(left["rectification_matrix"], 3, 3, "rectification_matrix")
+    R2 = _matrix_of(right["rectification_matrix"], 3, 3, "right rectification_matrix")
+    P1 = _matrix_of(left["projection_matrix"], 3, 4, "projection_matrix")
+    P2 = _matrix_of(right["projection_matrix"], 3, 4, "right projection_matrix")
+    baseline = -P2[0, 3] / P2[0, 0]
+    if not baseline > 0:
+        raise InputError(f"right: {str(path)!r}'s right projection_matrix has P[0, 3] = "
+                         f"{P2[0, 3]:.6g}, expected -f B < 0 (the right camera's file?)")
+    R = R2.T @ R1
+    T = -R2.T @ np.array([baseline, 0.0, 0.0])
+    size = (int(left["image_height"]), int(left["image_width"]))
+    options.setdefault("rectified_camera", (P1[0, 0], P1[0, 2], P1[1, 2]))
+    options.setdefault("rectification", (R1, R2))
+    return Rig(K1, D1, K2, D2, R, T, size, **options)
+
+
+def read_rig(path: PathLike, right: PathLike | None = None, *, lidar: Any = None,
+             **options: Any) -> Rig:
+    """A :class:`~lsn.rig.rig.Rig` from ``path`` (see the module for the formats; ``right``:
+    the right camera's ROS CameraInfo YAML), with the Lidar extrinsic ``lidar`` (see
+    :func:`read_extrinsic`; overrides the file's) and :class:`Rig`'s ``options``."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"rig: expected a calibration file, got {str(path)!r} (not found)")
+    if lidar is not None:
+        options["T_lidar_to_left"] = read_extrinsic(lidar)
+    if right is not None:
+        return _from_ros(_yaml(path), _yaml(Path(right)), path, options)
+    found = _opencv(path)
+    if found is not None and "K1" in found:
+        return _from_opencv_keys(found, path, options)
+    found = _yaml(path)
+    if "cam0" in found and "cam1" in found:
+        return _from_kalibr(found, path, options)
+    if "camera_matrix" in found:
+        raise InputError(f"rig: {str(path)!r} is one ROS CameraInfo; pass the right camera's "
+                         f"as right=")
+    if "K1" in found:
+        return _from_opencv_keys(found, path, options)
+    raise InputError(f"rig: {str(path)!r}: unknown format, found keys {sorted(found)}; "
+                     f"expected {', or '.join(RIG_FORMATS)}")
+
+
+def write_rig(path: PathLike, rig: Rig) -> None:
+    """Write ``rig`` as an OpenCV FileStorage YAML (:func:`read_rig` reads it back),
+    atomically."""
+    import tempfile
+
+    import cv2
+
+    from lsn.files import atomic_write_bytes
+
+    path = Path(path)
+    with tempfile.TemporaryDirectory() as folder:
+        scratch = os.path.join(folder, "rig.yaml")
+        storage = cv2.FileStorage(scratch, cv2.FILE_STORAGE_WRITE)
+        for key, value in (("K1", rig.K_left), ("D1", rig.D_left), ("K2", rig.K_right),
+                           ("D2", rig.D_right), ("R", rig.R), ("T", rig.T.reshape(3, 1))):
+            storage.write(key, np.asarray(value, np.float64).reshape(value.shape[0], -1)
+                          if value.ndim > 1 else np.asarray(value, np.float64).reshape(1, -1))
+        storage.write("image_width", rig.size[1])
+        storage.write("image_height", rig.size[0])
+        if rig.T_lidar_to_left is not None:
+            storage.write("T_lidar_to_left", rig.T_lidar_to_left)
+        storage.write("alpha", float(rig.alpha))
+        if rig.rectified_size != rig.size:
+            storage.write("rectified_width", rig.rectified_size[1])
+            storage.write("rectified_height", rig.rectified_size[0])
+        if rig.rectified_camera is not None:
+            storage.write("rectified_camera", np.asarray(rig.rectified_camera,
+                                                         np.float64).reshape(1, 3))
+        if rig.rectification is not None:
+            storage.write("R1", rig.R1)
+            storage.write("R2", rig.R2)
+        storage.release()
+        atomic_write_bytes(path, Path(scratch).read_bytes())
