@@ -1,6 +1,6 @@
 """Does lsn's confidence mean a probability, and does it rank the errors? (issues 14, 30)
 
-For every version of a validation split (:func:`lsn.merging.fit.split_maps`: the simulated
+For every version of a validation split (:func:`lsn.merging.fit.version_maps`: the simulated
 Lidar at ``--lines`` and ``--seeds``, the real scans; :func:`lsn.fuse` run once at its defaults,
 cached in ``--cache``), each confidence below is judged on the judged pixels of the disparity it
 belongs to, "right" meaning within 3 px of the truth:
@@ -38,7 +38,8 @@ from lsn.files import atomic_write_bytes
 from lsn.intervals import summary
 from lsn.merging.calibration import WITHIN
 from lsn.merging.evidence import FEATURES
-from lsn.merging.fit import bad3, oracle3, split_maps
+from lsn.data.validation import validation_scenes
+from lsn.merging.fit import bad3, oracle3, version_maps
 from lsn.merging.learned import choose, load_merge_model, shipped
 from lsn.metrics import expected_calibration_error, reliability, sparsification
 
@@ -78,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     model = shipped() if args.weights is None else load_merge_model(args.weights)
-    maps = split_maps(args.split, args.cache, args.lines, args.seeds)
+    maps = version_maps(lambda seed: validation_scenes(split=args.split, lines=args.lines,
+                                                       seed=seed), args.cache, args.seeds)
     rng = np.random.default_rng(0)
     pooled = {c: ([], []) for c in CONFIDENCES}
     auc = {c: [] for c in CONFIDENCES + ("oracle rule", "oracle learned")}

@@ -27,10 +27,10 @@ import torch
 
 from lsn.data import sample_data_dir
 from lsn.data.kitti import KittiRaw
-from lsn.data.validation import holdout_scenes
+from lsn.data.validation import holdout_scenes, validation_scenes
 from lsn.merging.calibration import apply
 from lsn.merging.fit import (cached, calibration, leave_one_scene_out, samples, scene_maps,
-                             split_maps, train)
+                             train, version_maps)
 from lsn.metrics import expected_calibration_error
 
 
@@ -77,7 +77,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    maps = split_maps("tune", args.cache, args.lines, args.seeds)
+    maps = version_maps(lambda seed: validation_scenes(split="tune", lines=args.lines, seed=seed),
+                        args.cache, args.seeds)
     extra = raw_maps(args)
     settings = {"hidden": args.hidden, "steps": args.steps, "pixels_per_version": args.pixels}
     started = time.perf_counter()
