@@ -35,16 +35,44 @@ def existing(path: str | Path | None, what: str) -> Path | None:
     return path
 
 
-def folder_frames(root: Path) -> list[Frame]:
+def kitti_drive_frames(root: Path, cameras=(2, 3)) -> list[Frame]:
+    """The frames of a KITTI raw drive as it is downloaded: ``image_0L/data/*.png`` and
+    ``image_0R/data/*.png`` (``cameras``), ``velodyne_points/data/*.bin`` where there, and the
+    date folder above it (``calib_cam_to_cam.txt``, ``calib_velo_to_cam.txt``) as the
+    calibration; a frame is a stem both cameras have."""
+    left, right = (root / f"image_{c:02d}" / "data" for c in cameras)
+    if not right.is_dir():
+        raise UsageError(f"--folder: the KITTI drive {str(root)!r} has {left.parent.name}/ but "
+                         f"no {right.parent.name}/data (--cameras {cameras[0]} {cameras[1]})")
+    calib = root.parent if (root.parent / "calib_cam_to_cam.txt").is_file() else None
+    scans = root / "velodyne_points" / "data"
+    frames = []
+    for image in sorted(left.glob("*.png")):
+        other = right / image.name
+        if other.is_file():
+            scan = scans / f"{image.stem}.bin"
+            frames.append(Frame(image.stem, image, other, scan if scan.is_file() else None,
+                                None, calib))
+    return frames
+
+
+def folder_frames(root: Path, cameras=(2, 3)) -> list[Frame]:
     """The frames of a folder in :class:`lsn.data.StereoFolder`'s layout (Lidar optional),
-    found as the dataset finds them (:func:`lsn.data.folder.find_frames`)."""
+    found as the dataset finds them (:func:`lsn.data.folder.find_frames`), or of a KITTI raw
+    drive (:func:`kitti_drive_frames`)."""
     from lsn.data.folder import find_frames
 
     if not root.is_dir():
         raise UsageError(f"--folder: {str(root)!r} is not a folder")
+    if (root / f"image_{cameras[0]:02d}" / "data").is_dir():
+        frames = kitti_drive_frames(root, cameras)
+        if not frames:
+            raise UsageError(f"--folder: no pairs in the KITTI drive {str(root)!r}")
+        return frames
     if not (root / "left").is_dir() or not (root / "right").is_dir():
         raise UsageError(f"--folder: expected {str(root)!r} to hold left/ and right/ image "
-                         "folders")
+                         f"folders, or to be a KITTI raw drive (image_{cameras[0]:02d}/data, "
+                         f"image_{cameras[1]:02d}/data)")
     frames = [Frame(f.name, f.left, f.right, f.lidar_left or f.points, f.lidar_right,
                     f.calibration) for f in find_frames(root)]
     if not frames:

@@ -83,7 +83,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="instead of a pair: a folder with left/ and right/ images (same "
                         "file names) and optionally lidar_left/*.png, lidar_right/*.png, "
                         "points/*.bin, calib.txt or calib/NAME.txt (lsn.data.StereoFolder's "
-                        "layout)")
+                        "layout); or a KITTI raw drive as downloaded (image_02/data, "
+                        "image_03/data, velodyne_points/data, the date folder's calibration)")
     parser.add_argument("--lidar", default=None,
                         help="the pair's Lidar: a scan (.bin float32 x,y,z,r, .npy N x 3|4, "
                         ".pcd, .ply, .las/.laz; needs --calib or --rig) or a left-view "
@@ -206,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
         if args.left is not None or args.lidar is not None:
             raise UsageError("--folder: give either a folder or LEFT RIGHT (with --lidar), "
                              "not both")
-        frames = folder_frames(Path(args.folder))
+        frames = folder_frames(Path(args.folder), tuple(args.cameras))
         calib = existing(args.calib, "--calib")
         if calib is not None:
             for frame in frames:

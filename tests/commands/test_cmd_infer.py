@@ -301,3 +301,19 @@ def test_bad_output_options(run_lsn, model_args, small_pair):
     with pytest.raises(SystemExit) as info:              # argparse's choices
         run_lsn("infer", *small_pair, "--classical", "bm", *model_args)
     assert info.value.code == 2
+
+
+def test_infer_folder_reads_a_kitti_raw_drive_as_it_is(shared, run_lsn, model_args, tmp_path):
+    """A drive folder with image_02/data, image_03/data, velodyne_points/data and the date
+    folder's calibration above it: no symlinks needed (issue 31)."""
+    drive = shared / "kitti_raw" / "2011_09_26" / "2011_09_26_drive_sample_sync"
+    code, out, err = run_lsn("infer", "--folder", drive, "--out", tmp_path, "--scale", SCALE,
+                             *model_args)
+    assert code == 0, err
+    names = sorted(p.stem for p in (drive / "image_02" / "data").glob("*.png"))
+    assert names and sorted(p.stem for p in (tmp_path / "disparity").glob("*.png")) == names
+    assert sorted(p.stem for p in (tmp_path / "depth").glob("*.png")) == names  # calibrated
+    assert " Lidar points" in out  # each frame's scan, projected with the date folder's calib
+    code, _, err = run_lsn("infer", "--folder", drive, "--cameras", "2", "1", "--out", tmp_path,
+                           *model_args)
+    assert code != 0 and "has image_02/ but no image_01/data" in err
