@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
+from typing import Callable
 from pathlib import Path
 
 from lsn.commands import UsageError
@@ -17,11 +18,12 @@ class Frame:
     """The files of one frame to run."""
 
     name: str
-    left: Path
-    right: Path
+    left: Path | None
+    right: Path | None
     lidar: Path | None = None
     lidar_right: Path | None = None
     calib: Path | None = None
+    source: Callable[[], tuple] | None = None  # a recording's (left, right, scan or None)
 
 
 def existing(path: str | Path | None, what: str) -> Path | None:
@@ -173,19 +175,27 @@ def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, princ
     from lsn.io import read_points
 
     left_name, right_name = (f"{where}left", f"{where}right") if where else ("LEFT", "RIGHT")
-    left = read_image_arg(frame.left, left_name)
-    right = read_image_arg(frame.right, right_name)
+    recorded = None
+    if frame.source is not None:  # a recording's frame: decoded from its messages
+        try:
+            left, right, recorded = frame.source()
+        except InputError as error:
+            raise UsageError(f"--bag: {where}{error}") from None
+    else:
+        left = read_image_arg(frame.left, left_name)
+        right = read_image_arg(frame.right, right_name)
     if left.shape != right.shape:
         raise UsageError(f"{right_name}: expected the size of the left image "
                          f"{size_text(*left.shape[:2])}, got {size_text(*right.shape[:2])} "
-                         f"({frame.right})")
+                         f"({frame.right or 'the right topic'})")
     if rig is not None:
         try:
             left, right = rig.rectify(left, right)
         except ValueError as error:
             raise UsageError(f"--rig: {where}{error}") from None
     height, width = left.shape[:2]
-    points = frame.lidar is not None and frame.lidar.suffix.lower() in POINT_SUFFIXES
+    points = recorded is not None or (frame.lidar is not None
+                                      and frame.lidar.suffix.lower() in POINT_SUFFIXES)
     lidar_name = f"{where}lidar" if where else "--lidar"
     calibration = None if rig is None else rig.calibration
     if points and rig is not None and rig.T_lidar_to_left is None:
@@ -199,13 +209,14 @@ def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, princ
                   f"{size_text(*calibration.image_size)} images, the pair is "
                   f"{size_text(height, width)}", file=sys.stderr)
     loaded = LoadedFrame(left, right, calibration=calibration)
-    if frame.lidar is not None:
+    if frame.lidar is not None or recorded is not None:
         if points:
             if calibration is None:
-                raise UsageError(f"{lidar_name}: a point cloud ({frame.lidar.name}) needs a "
-                                 "calibration to project it (--calib: a KITTI calib file)")
+                raise UsageError(f"{lidar_name}: a point cloud "
+                                 f"({frame.lidar.name if frame.lidar else 'the Lidar topic'}) "
+                                 "needs a calibration to project it (--calib or --rig)")
             try:
-                scan = read_points(frame.lidar)
+                scan = recorded if recorded is not None else read_points(frame.lidar)
             except ValueError as error:
                 raise UsageError(f"{lidar_name}: {error}") from None
             # the left map: the points the message counts, and the input with a right PNG

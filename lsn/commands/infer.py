@@ -7,6 +7,11 @@ alone). A raw scan (``--lidar scan.bin`` with
 ``--calib``) is handed to it as points with the calibration, which projects them into both
 views; a Lidar disparity PNG is used as it is.
 
+``--bag`` reads a ROS 1 or ROS 2 bag instead (:mod:`lsn.recordings`: ``--left``/``--right``
+image topics, ``--lidar`` a PointCloud2 topic, paired by nearest stamp); ``--rig`` rectifies
+unrectified images with their OpenCV, Kalibr or ROS calibration (:mod:`lsn.rig`);
+``--folder`` also takes a KITTI raw drive as downloaded.
+
 Outputs, one file per frame under ``--out`` (the frame's name is the left image's stem)::
 
     OUT/disparity/NAME.png   KITTI 16-bit disparity (px x 256, 0 = no value), the input's size
@@ -85,6 +90,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "points/*.bin, calib.txt or calib/NAME.txt (lsn.data.StereoFolder's "
                         "layout); or a KITTI raw drive as downloaded (image_02/data, "
                         "image_03/data, velodyne_points/data, the date folder's calibration)")
+    parser.add_argument("--bag", default=None,
+                        help="instead of a pair: a ROS bag (ROS 1 .bag, ROS 2 .db3/.mcap "
+                        "folder; pip install 'lsn[ros]') with --left and --right image topics "
+                        "and --lidar a PointCloud2 topic; each left image is paired with the "
+                        "right image and the scan nearest in time")
+    parser.add_argument("--left", dest="left_topic", default=None, metavar="TOPIC",
+                        help="with --bag: the left camera's Image or CompressedImage topic")
+    parser.add_argument("--right", dest="right_topic", default=None, metavar="TOPIC",
+                        help="with --bag: the right camera's topic")
+    parser.add_argument("--pair-tolerance", type=float, default=0.01, metavar="S",
+                        help="with --bag: the most a right image's stamp may differ from the "
+                        "left's, s (default 0.01)")
+    parser.add_argument("--scan-tolerance", type=float, default=0.05, metavar="S",
+                        help="with --bag: the most a scan's stamp may differ from the pair's, s "
+                        "(default 0.05: half a 10 Hz sweep)")
     parser.add_argument("--lidar", default=None,
                         help="the pair's Lidar: a scan (.bin float32 x,y,z,r, .npy N x 3|4, "
                         ".pcd, .ply, .las/.laz; needs --calib or --rig) or a left-view "
@@ -165,6 +185,30 @@ def _max_disparity(value: str) -> float | str | None:
     return number
 
 
+def _bag_frames(args: argparse.Namespace) -> list[Frame]:
+    """The frames of ``--bag`` (:func:`lsn.recordings.bag_frames`), its pairing printed."""
+    from lsn.recordings import bag_frames
+
+    if args.left is not None or args.folder is not None:
+        raise UsageError("--bag: give a bag, a folder or LEFT RIGHT, one of them")
+    if not args.left_topic or not args.right_topic:
+        raise UsageError("--bag: needs --left TOPIC and --right TOPIC (the two image topics; "
+                         "--lidar TOPIC for the PointCloud2)")
+    if args.lidar_right is not None:
+        raise UsageError("--lidar-right: not with --bag (the scan is projected into both views)")
+    found, pairing = bag_frames(existing(args.bag, "--bag"), args.left_topic, args.right_topic,
+                                args.lidar, pair_tolerance=args.pair_tolerance,
+                                scan_tolerance=args.scan_tolerance)
+    print(f"lsn infer: {args.bag}: {pairing}; {len(found)} frames", flush=True)
+    if not found:
+        raise UsageError(f"--bag: no frame in {args.bag!r} has both images"
+                         + (" and a scan" if args.lidar else "") + " within the tolerances "
+                         f"(--pair-tolerance {args.pair_tolerance} s, --scan-tolerance "
+                         f"{args.scan_tolerance} s)")
+    calib = existing(args.calib, "--calib")
+    return [Frame(f.name, None, None, calib=calib, source=f.load) for f in found]
+
+
 def _rig(args: argparse.Namespace, frames: list[Frame]):
     """The :class:`lsn.rig.Rig` of ``--rig`` (None without), checked against the options."""
     if args.rig is None:
@@ -203,7 +247,11 @@ def run(args: argparse.Namespace) -> int:
     from lsn.files import remove_stale_temporaries
 
     check_model_options(args)
-    if args.folder is not None:
+    if args.bag is not None:
+        frames = _bag_frames(args)
+    elif args.left_topic or args.right_topic:
+        raise UsageError("--left, --right: topics of a recording, only with --bag")
+    elif args.folder is not None:
         if args.left is not None or args.lidar is not None:
             raise UsageError("--folder: give either a folder or LEFT RIGHT (with --lidar), "
                              "not both")
@@ -227,7 +275,7 @@ def run(args: argparse.Namespace) -> int:
     rig = _rig(args, frames)
     max_disparity = _max_disparity(args.max_disparity)
     device = apply_runtime_options(args)
-    folder = args.folder is not None
+    folder = args.folder is not None or args.bag is not None  # many frames: skip, resume
     cameras = tuple(args.cameras)
 
     def load(frame: Frame) -> LoadedFrame:

@@ -103,7 +103,7 @@ def outputs_complete(out: Path, frame: Frame, args: argparse.Namespace) -> bool:
     depth and its sigma where the camera is known (a calibration or --focal), the point cloud
     with --pointcloud."""
     kinds = ["disparity", "confidence", "color"]
-    if frame.calib is not None or args.focal is not None:
+    if frame.calib is not None or args.focal is not None or getattr(args, "rig", None):
         kinds += ["depth", "depth_sigma"]
     if args.pointcloud:
         kinds.append("pointcloud")

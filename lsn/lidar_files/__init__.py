@@ -35,11 +35,12 @@ def need(module: str, extra: str, path: Path):
                          f"pip install 'lsn[{extra}]'") from None
 
 
-def assemble(path: Path, xyz: np.ndarray, intensity: np.ndarray | None) -> np.ndarray:
-    """(N, 3|4) float32 of the finite points, the intensity scaled by its type's range."""
+def assemble(where: str | Path, xyz: np.ndarray, intensity: np.ndarray | None) -> np.ndarray:
+    """(N, 3|4) float32 of the finite points, the intensity scaled by its type's range
+    (``where``, a file or a topic, names the source in the error for none)."""
     xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
     if xyz.shape[0] == 0:
-        raise InputError(f"lidar: {str(path)!r} holds no points")
+        raise InputError(f"lidar: {str(where)!r} holds no points")
     keep = np.isfinite(xyz).all(axis=1)
     if intensity is None:
         return np.ascontiguousarray(xyz[keep], np.float32)

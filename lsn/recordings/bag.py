@@ -1,0 +1,179 @@
+"""The frames of a ROS bag: left and right images and the Lidar scan nearest in time.
+
+:func:`bag_frames` reads the bag's three topics once for their header stamps (the sensor's
+time; the bag's receive time where a header has none) and pairs them:
+
+- each left image with the right image nearest in time, if within ``pair_tolerance`` (s;
+  a hardware-synchronised pair shares its stamp), each right image used once;
+- each pair with the scan nearest to the left image's stamp, if within ``scan_tolerance``
+  (s; half a sweep of a 10 Hz Lidar by default).
+
+Left images without a right partner and pairs without a scan are dropped and counted
+(:class:`Pairing`). A :class:`BagFrame` reads and decodes its three messages when
+:meth:`BagFrame.load` is called, so a long recording is never held in memory; its ``name`` is
+the left stamp in nanoseconds (sortable, unique: what ``lsn infer`` names its outputs by, and
+resumes by).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lsn.errors import InputError
+
+PAIR_TOLERANCE = 0.01
+"""s: the most a right image's stamp may differ from its left image's."""
+
+SCAN_TOLERANCE = 0.05
+"""s: the most a scan's stamp may differ from its pair's (half a 10 Hz sweep)."""
+
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+CLOUD_TYPES = ("sensor_msgs/msg/PointCloud2",)
+
+
+def _rosbags():
+    try:
+        from rosbags.highlevel import AnyReader
+    except ImportError:
+        raise InputError("bag: reading ROS bags needs rosbags: pip install 'lsn[ros]'") from None
+    return AnyReader
+
+
+@dataclass
+class Pairing:
+    """What :func:`bag_frames` matched and dropped."""
+
+    left: int = 0             # left images in the bag
+    right: int = 0
+    scans: int = 0
+    no_right: int = 0         # left images without a right one within the tolerance
+    no_scan: int = 0          # pairs without a scan within the tolerance
+
+    def __str__(self) -> str:
+        text = (f"{self.left} left, {self.right} right images, {self.scans} scans; dropped "
+                f"{self.no_right} left images without a right one")
+        return text + (f", {self.no_scan} pairs without a scan" if self.scans else "")
+
+
+@dataclass
+class BagFrame:
+    """One frame of a bag: its messages' (topic, bag time ns) and its stamps, s."""
+
+    name: str
+    path: Path
+    left: tuple[str, int]
+    right: tuple[str, int]
+    scan: tuple[str, int] | None = None
+    stamps: dict[str, float] = field(default_factory=dict)
+
+    def load(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(left, right, scan)``: float32 (H, W, 3) RGB in [0, 1] twice and the scan (N, 3|4)
+        float32 in the Lidar's frame (None without a Lidar topic)."""
+        from lsn.recordings.messages import decode_compressed, decode_image, decode_pointcloud2
+
+        wanted = [self.left, self.right] + ([self.scan] if self.scan else [])
+        found = _read_at(self.path, wanted)
+        out = []
+        for topic, time in wanted:
+            msgtype, msg = found[(topic, time)]
+            if msgtype == "sensor_msgs/msg/CompressedImage":
+                out.append(decode_compressed(msg, topic))
+            elif msgtype == "sensor_msgs/msg/Image":
+                out.append(decode_image(msg, topic))
+            else:
+                out.append(decode_pointcloud2(msg, topic))
+        return out[0], out[1], out[2] if self.scan else None
+
+
+def _read_at(path: Path, wanted: list[tuple[str, int]]) -> dict:
+    """(topic, bag time) -> (msgtype, deserialised message) of the ``wanted`` messages."""
+    AnyReader = _rosbags()
+    out = {}
+    with AnyReader([path]) as reader:
+        for topic, time in wanted:
+            connections = [c for c in reader.connections if c.topic == topic]
+            for connection, stamp, raw in reader.messages(connections, start=time, stop=time + 1):
+                out[(topic, stamp)] = (connection.msgtype,
+                                       reader.deserialize(raw, connection.msgtype))
+    missing = [w for w in wanted if w not in out]
+    if missing:
+        raise InputError(f"bag: {str(path)!r}: messages {missing} (topic, time ns) are gone")
+    return out
+
+
+def _stamp(msg: Any, bag_time: int) -> float:
+    """The header stamp in s, or the bag's receive time where the header has none."""
+    stamp = getattr(getattr(msg, "header", None), "stamp", None)
+    if stamp is not None:
+        seconds = int(stamp.sec) + int(getattr(stamp, "nanosec", 0)) * 1e-9
+        if seconds > 0:
+            return seconds
+    return bag_time * 1e-9
+
+
+def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None = None, *,
+               pair_tolerance: float = PAIR_TOLERANCE, scan_tolerance: float = SCAN_TOLERANCE
+               ) -> tuple[list[BagFrame], Pairing]:
+    """The frames of the bag at ``path`` (a ROS 1 ``.bag`` file or a ROS 2 bag folder, sqlite3
+    or mcap) on the topics ``left``, ``right`` (Image or CompressedImage) and ``lidar``
+    (PointCloud2; None: no Lidar), and what was dropped (see the module)."""
+    AnyReader = _rosbags()
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"bag: expected a ROS bag (a .bag file or a ROS 2 bag folder), got "
+                         f"{str(path)!r} (not found)")
+    topics = {"left": left, "right": right, **({"lidar": lidar} if lidar else {})}
+    times: dict[str, list[tuple[float, int]]] = {role: [] for role in topics}
+    try:
+        with AnyReader([path]) as reader:
+            available = {c.topic: c.msgtype for c in reader.connections}
+            for role, topic in topics.items():
+                kinds = CLOUD_TYPES if role == "lidar" else IMAGE_TYPES
+                if available.get(topic) not in kinds:
+                    raise InputError(
+                        f"--{role}: topic {topic!r} " + (
+                            f"is {available[topic]}" if topic in available else "is not in the bag")
+                        + f"; expected {' or '.join(kinds)}. The bag has: "
+                        + ", ".join(f"{t} ({m})" for t, m in sorted(available.items())))
+            wanted = [c for c in reader.connections if c.topic in topics.values()]
+            role_of = {topic: role for role, topic in topics.items()}
+            for connection, bag_time, raw in reader.messages(wanted):
+                msg = reader.deserialize(raw, connection.msgtype)
+                times[role_of[connection.topic]].append((_stamp(msg, bag_time), bag_time))
+    except InputError:
+        raise
+    except Exception as error:  # rosbags' own errors for a damaged or foreign file
+        raise InputError(f"bag: cannot read {str(path)!r} as a ROS bag ({type(error).__name__}: "
+                         f"{error})") from None
+    report = Pairing(len(times["left"]), len(times["right"]), len(times.get("lidar", [])))
+    rights = sorted(times["right"])
+    used = np.zeros(len(rights), bool)
+    right_stamps = np.array([s for s, _ in rights])
+    scans = sorted(times.get("lidar", []))
+    scan_stamps = np.array([s for s, _ in scans])
+    frames = []
+    for stamp, bag_time in sorted(times["left"]):
+        gaps = np.where(used, np.inf, np.abs(right_stamps - stamp)) if rights else np.array([])
+        if not gaps.size or gaps.min() > pair_tolerance:
+            report.no_right += 1
+            continue
+        index = int(gaps.argmin())
+        used[index] = True
+        frame = BagFrame(str(int(round(stamp * 1e9))), path, (left, bag_time),
+                         (right, rights[index][1]),
+                         stamps={"left": stamp, "right": rights[index][0]})
+        if lidar:
+            gaps = np.abs(scan_stamps - stamp) if scans else np.array([])
+            if not gaps.size or gaps.min() > scan_tolerance:
+                report.no_scan += 1
+                continue
+            nearest = int(gaps.argmin())
+            frame.scan = (lidar, scans[nearest][1])
+            frame.stamps["lidar"] = scans[nearest][0]
+        frames.append(frame)
+    return frames, report
