@@ -32,11 +32,12 @@ from lsn.pipeline.inference import PredictResult, predict  # noqa: E402
 from lsn.pipeline.fusion import FuseResult, fuse  # noqa: E402
 from lsn import merging  # noqa: E402,F401  (the learned merge: registers "learned")
 from lsn.rig import Rig, read_rig  # noqa: E402  (your own rig: OpenCV, Kalibr, ROS)
+from lsn.alignment import check_calibration  # noqa: E402  (does the Lidar agree?)
 
 __all__ = [
     "CLASSICAL", "COMPLETION", "ENCODERS", "FILTERS", "LOSSES", "MATCHING", "MERGES", "FILTER_PRESETS", "LOSS_PRESETS",
     "MODEL_PRESETS", "CheckpointError", "FuseResult", "InputError", "InputTypeError",
-    "PredictResult", "Rig", "read_rig",
+    "PredictResult", "Rig", "read_rig", "check_calibration",
     "LsnError", "ModelSpec", "PluginError", "RegistryError", "Spec", "SpecError",
     "UnknownComponentError", "__version__", "build_filter", "build_loss", "build_model",
     "create_model", "fuse", "list_models", "model_spec", "predict",

@@ -12,7 +12,7 @@ import argparse
 
 from lsn.errors import LsnError
 
-COMMANDS = ("demo", "train", "infer", "eval", "export", "list", "spec")
+COMMANDS = ("demo", "train", "infer", "eval", "export", "list", "spec", "check_calibration")
 """Module names under ``lsn.commands``."""
 
 
