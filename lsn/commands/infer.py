@@ -171,6 +171,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_runtime_options(parser)
 
 
+CONTRADICTED_WARNING = 0.25
+"""The share of the Lidar's points stereo contradicts (``FuseResult.lidar_contradicted``) above
+which ``lsn infer`` warns: about twice the most seen on 15 real KITTI frames with their own
+calibration (0.02-0.13; 0.04-0.19 with 1 deg of yaw added, so a small error is not warned of:
+``lsn check-calibration`` finds those)."""
+
+
 def _max_disparity(value: str) -> float | str | None:
     """``--max-disparity``: 'auto', 'model' (None: the network's own) or a positive number."""
     if value in ("auto", "model"):
@@ -382,6 +389,12 @@ def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, fra
             else:
                 warnings.showwarning(warning.message, warning.category, warning.filename,
                                      warning.lineno)
+        if (result.lidar_contradicted or 0.0) > CONTRADICTED_WARNING:
+            print(f"lsn infer: warning: {f'frame {frame.name!r}: ' if folder else ''}"
+                  f"{result.lidar_contradicted:.0%} of the Lidar's points are more than 3 px "
+                  f"off what stereo alone finds (a well-calibrated KITTI rig: 2-13%): is the "
+                  f"Lidar's extrinsic off? lsn check-calibration tells", file=sys.stderr,
+                  flush=True)
         return result
     except InputError as error:
         if not folder:

@@ -119,6 +119,11 @@ class FuseResult:
             (:data:`lsn.pipeline.confidence_merge.NETWORK`, ``CLASSICAL`` or ``FILL``).
         range: the disparity range the network ran with (:mod:`lsn.pipeline.disparity_range`).
         records: the adaptation's per-step log records (loss terms, kept/removed counts).
+        lidar_contradicted: with ``guide_lidar="checked"``, the share of the Lidar's points
+            that stereo alone contradicts (more than 3 px off SGBM where it is sure,
+            :func:`checked_lidar`, px of the working ``scale``): 0.02-0.13 on real KITTI
+            frames with their calibration at scale 1, 0.26 with 3 deg of yaw, 0.40 with 5;
+            far more says the extrinsic may be off (:func:`lsn.check_calibration`). Else None.
     """
 
     disparity: np.ndarray
@@ -131,6 +136,7 @@ class FuseResult:
     source: np.ndarray
     range: DisparityRange
     records: list[dict[str, Any]]
+    lidar_contradicted: float | None = None
 
 
 GUIDE_LIDARS = ("checked", "verified", "raw")
@@ -317,13 +323,15 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                 own = predict(net, images[0], images[1], hints[0], hints[1], bf16=bf16,
                               clean_lidar=clean_lidar, max_disparity=None)
             own_confidence = network_confidence(scores, *own.shape[-2:])[0, 0].cpu().numpy()
-        guide = lidar_np
+        guide, contradicted = lidar_np, None
         if lidar_np is not None and matcher is not None:
             if guide_lidar == "verified":
                 guide = np.where(build_filter(net.spec.filter)(own.cpu(), lidars[0].cpu())
                                  .mask_left[0, 0].numpy(), lidar_np, 0.0)
             elif guide_lidar == "checked":
                 guide = checked_lidar(pair[0], pair[1], chosen.max_disparity, lidar_np)
+                drawn = int((lidar_np > 0).sum())
+                contradicted = 1.0 - int((guide > 0).sum()) / drawn if drawn else None
             found = match(matcher, pair[0], pair[1], chosen.max_disparity, guide)
     own = own[0, 0].cpu().numpy()
     merged = merger(own, found, pair[0], pair[1], fill_holes=lidars[0] is None,
@@ -356,7 +364,7 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                       network_confidence=own_confidence, lidar_left=lidar_input,
                       kept_left=kept, classical=classical_maps,
                       source=resize_nearest(merged.source, size), range=chosen,
-                      records=records)
+                      records=records, lidar_contradicted=contradicted)
 
 
 def _disparity_at(disparity: np.ndarray, size: tuple[int, int]) -> np.ndarray:

@@ -317,3 +317,24 @@ def test_infer_folder_reads_a_kitti_raw_drive_as_it_is(shared, run_lsn, model_ar
     code, _, err = run_lsn("infer", "--folder", drive, "--cameras", "2", "1", "--out", tmp_path,
                            *model_args)
     assert code != 0 and "has image_02/ but no image_01/data" in err
+
+
+def test_infer_warns_of_a_lidar_that_stereo_contradicts(shared, run_lsn, model_args, tmp_path):
+    """A scan rotated by 5 deg of yaw: far more points off stereo than a calibrated rig's
+    (0.40 against 0.08 here)."""
+    from lsn.alignment.check import correction
+    from lsn.data.calibration import read_calibration, write_calibration
+    from dataclasses import replace
+
+    f = kitti_object(shared)
+    calib = read_calibration(f["calib"])
+    write_calibration(tmp_path / "off.txt", replace(
+        calib, T_velo_to_cam=correction([0, 5, 0], [0, 0, 0]) @ calib.T_velo_to_cam))
+    # at full size: the check's 3 px are of the scale the pipeline runs at
+    args = ["infer", f["left"], f["right"], "--lidar", f["bin"], "--scale", "1", *model_args]
+    code, _, err = run_lsn(*args, "--calib", f["calib"], "--out", tmp_path / "a")
+    assert code == 0, err
+    assert "lsn check-calibration tells" not in err
+    code, _, err = run_lsn(*args, "--calib", tmp_path / "off.txt", "--out", tmp_path / "b")
+    assert code == 0, err
+    assert "of the Lidar's points are more than 3 px off what stereo alone finds" in err
