@@ -354,6 +354,21 @@ class ClassicalProxy:
                 f"cache_dir={str(self.cache.folder) if self.cache.folder else None!r})")
 
 
+class DropLidar:
+    """The sample with an empty Lidar: ``lidar_left``, ``lidar_right`` all 0 (no point) and the
+    outlier masks dropped; stereo alone, e.g. for a start that has never seen a Lidar (issue
+    32's neutral start of the feedback-loop ablation)."""
+
+    def __call__(self, sample: Sample) -> Sample:
+        out = {k: v for k, v in sample.items() if k not in ("outliers_left", "outliers_right")}
+        for key in ("lidar_left", "lidar_right"):
+            out[key] = torch.zeros_like(sample[key])
+        return out
+
+    def __repr__(self) -> str:
+        return "DropLidar()"
+
+
 class SimulateLidar:
     """Lidar maps simulated from the sample's ground truth (:func:`lsn.data.noise.simulate_lidar`).
 

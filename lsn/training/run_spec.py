@@ -29,8 +29,8 @@ from pydantic import AfterValidator, Field, field_validator
 from lsn.build import model_spec
 import lsn.data  # noqa: F401  (registers the datasets)
 from lsn.data.interleave import Interleave
-from lsn.data.transforms import (ClassicalProxy, Compose, PhotometricAugment, RandomCrop,
-                                 RandomFlip, Superpixels)
+from lsn.data.transforms import (ClassicalProxy, Compose, DropLidar, PhotometricAugment,
+                                 RandomCrop, RandomFlip, Superpixels)
 from lsn.errors import InputError
 from lsn.config.modelspec import ModelSpec
 from lsn.config.registries import CLASSICAL, DATASETS
@@ -86,6 +86,8 @@ class DataSpec(Options):
                           "per channel in 1 +- colour, the same on both views")
     flip: bool = Field(False, description="mirror half of the pairs with their views swapped "
                        "(lsn.data.transforms.RandomFlip)")
+    lidar: bool = Field(True, description="False: the samples' Lidar is dropped "
+                        "(lsn.data.transforms.DropLidar): the network trains on stereo alone")
 
     @field_validator("proxy_matcher")
     @classmethod
@@ -98,7 +100,7 @@ class DataSpec(Options):
 
     def build(self, train: bool = True):
         """The dataset, with the training transforms when ``train``."""
-        steps = []
+        steps = [] if self.lidar else [DropLidar()]
         if train and self.proxy is not None:
             steps.append(ClassicalProxy(self.proxy, self.proxy_matcher,
                                         cache_dir=self._cache("proxy")))

@@ -176,3 +176,26 @@ def test_colour_jitter_is_the_same_per_channel_gain_on_both_views():
     assert ((gains - 1).abs() <= 0.2).all() and gains.std() > 0
     with pytest.raises(ValueError, match=r"^colour: expected a range in \[0, 1\), got 1.5"):
         PhotometricAugment(colour=1.5)
+
+
+def test_drop_lidar_empties_the_lidar_and_a_run_spec_asks_for_it():
+    """Stereo alone (issue 32's neutral start): the Lidar maps all 0, the outlier masks gone,
+    the rest untouched; ``data.lidar: false`` puts the transform first."""
+    import torch
+
+    from lsn.data.transforms import DropLidar
+    from lsn.training.run_spec import run_spec
+
+    sample = {"left": torch.rand(3, 4, 5), "lidar_left": torch.rand(1, 4, 5),
+              "lidar_right": torch.rand(1, 4, 5), "outliers_left": torch.ones(1, 4, 5, dtype=bool)}
+    out = DropLidar()(sample)
+    assert set(out) == {"left", "lidar_left", "lidar_right"}
+    assert not out["lidar_left"].any() and not out["lidar_right"].any()
+    assert out["lidar_left"].shape == (1, 4, 5) and out["left"] is sample["left"]
+    spec = run_spec({"data": {"dataset": "synthetic", "args": {"length": 2, "size": [64, 96]},
+                              "lidar": False, "crop": None}})
+    item = spec.data.build()[0]
+    assert not item["lidar_left"].any() and not item["lidar_right"].any()
+    with_lidar = run_spec({"data": {"dataset": "synthetic", "args": {"length": 2, "size": [64, 96]},
+                                    "crop": None}}).data.build()[0]
+    assert with_lidar["lidar_left"].any()
