@@ -1,7 +1,8 @@
 """The frames of a ROS bag: left and right images and the Lidar scan nearest in time.
 
 :func:`bag_frames` reads the bag's three topics once for their header stamps (the sensor's
-time; the bag's receive time where a header has none) and pairs them:
+time, read from the serialised bytes without decoding the images; the bag's receive time
+where a stamp is 0) and pairs them:
 
 - each left image with the right image nearest in time, if within ``pair_tolerance`` (s;
   a hardware-synchronised pair shares its stamp), each right image used once;
@@ -20,7 +21,6 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -106,14 +106,20 @@ def _read_at(path: Path, wanted: list[tuple[str, int]]) -> dict:
     return out
 
 
-def _stamp(msg: Any, bag_time: int) -> float:
-    """The header stamp in s, or the bag's receive time where the header has none."""
-    stamp = getattr(getattr(msg, "header", None), "stamp", None)
-    if stamp is not None:
-        seconds = int(stamp.sec) + int(getattr(stamp, "nanosec", 0)) * 1e-9
-        if seconds > 0:
-            return seconds
-    return bag_time * 1e-9
+def _stamp(raw: bytes | memoryview, ros2: bool, bag_time: int) -> float:
+    """The header stamp in s, read from the serialised message without decoding it (every
+    message read here starts with a ``std_msgs/Header``: ROS 2's CDR, after its 4-byte
+    encapsulation header, holds ``int32 sec, uint32 nanosec``, in the byte order its second
+    byte names; ROS 1 holds ``uint32 seq, uint32 secs, uint32 nsecs``, little-endian), or the
+    bag's receive time where the stamp is 0."""
+    raw = memoryview(raw)
+    if ros2:
+        order = "<" if raw[1] & 1 else ">"
+        sec, nanosec = np.frombuffer(raw[4:12], np.dtype(order + "u4"))
+    else:
+        sec, nanosec = np.frombuffer(raw[4:12], np.dtype("<u4"))
+    seconds = int(sec) + int(nanosec) * 1e-9
+    return seconds if seconds > 0 else bag_time * 1e-9
 
 
 def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None = None, *,
@@ -143,8 +149,8 @@ def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None
             wanted = [c for c in reader.connections if c.topic in topics.values()]
             role_of = {topic: role for role, topic in topics.items()}
             for connection, bag_time, raw in reader.messages(wanted):
-                msg = reader.deserialize(raw, connection.msgtype)
-                times[role_of[connection.topic]].append((_stamp(msg, bag_time), bag_time))
+                times[role_of[connection.topic]].append((_stamp(raw, reader.is2, bag_time),
+                                                         bag_time))
     except InputError:
         raise
     except Exception as error:  # rosbags' own errors for a damaged or foreign file
