@@ -122,6 +122,7 @@ class _Frame:
         self.edges = edge_map(grey)
         self.fb = calibration.focal * calibration.baseline
         cols, rows, disparity, _ = self.project(np.eye(4))
+        self.in_image = int(cols.size)
         if cols.size == 0:
             raise InputError("points: expected a scan that lands in the left image, got none "
                              "with this calibration")
@@ -199,4 +200,4 @@ def check_calibration(left: Any, right: Any, points: Any, calibration: Calibrati
     return CalibrationCheck("off" if off else "ok", tuple(map(float, rotation)),
                             tuple(map(float, translation)), float(start), float(best),
                             frame.disagreement(np.zeros(6)), frame.disagreement(params),
-                            int(frame.project(np.eye(4))[0].size), corrected)
+                            frame.in_image, corrected)

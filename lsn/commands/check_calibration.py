@@ -17,18 +17,15 @@ lsn check-calibration --left l.png --right r.png --lidar scan.pcd --rig stereo.y
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from lsn.commands.frames import add_rig_options
+
     parser.add_argument("--left", required=True, help="the left image (rectified, or raw with --rig)")
     parser.add_argument("--right", required=True, help="the right image")
     parser.add_argument("--lidar", required=True,
                         help="the scan (.bin, .npy, .pcd, .ply, .las), in the order it was written")
     parser.add_argument("--calib", default=None,
                         help="a rectified calibration (KITTI's files or lsn's format)")
-    parser.add_argument("--rig", default=None,
-                        help="instead of --calib: a rig file (OpenCV, Kalibr; the pair is "
-                        "rectified first)")
-    parser.add_argument("--rig-right", default=None, help="the right ROS CameraInfo, with --rig")
-    parser.add_argument("--lidar-extrinsic", default=None, metavar="FILE",
-                        help="with --rig: the Lidar -> left camera transform")
+    add_rig_options(parser)
     parser.add_argument("--cameras", type=int, nargs=2, default=(2, 3), metavar=("L", "R"),
                         help="KITTI camera ids of the images (default: 2 3)")
     parser.add_argument("--json", default=None, metavar="FILE",
@@ -38,17 +35,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from lsn.alignment import check_calibration
-    from lsn.commands.frames import Frame, existing, load_frame
+    from lsn.commands.frames import Frame, existing, load_frame, rig_from_args
     from lsn.files import atomic_write_bytes
 
     if (args.calib is None) == (args.rig is None):
         raise UsageError("--calib, --rig: give one (the calibration to check)")
-    rig = None
-    if args.rig is not None:
-        from lsn.rig import read_rig
-
-        rig = read_rig(existing(args.rig, "--rig"), existing(args.rig_right, "--rig-right"),
-                       lidar=existing(args.lidar_extrinsic, "--lidar-extrinsic"))
+    rig = rig_from_args(args)
     frame = Frame("frame", existing(args.left, "--left"), existing(args.right, "--right"),
                   existing(args.lidar, "--lidar"), None, existing(args.calib, "--calib"))
     loaded = load_frame(frame, cameras=tuple(args.cameras), rig=rig)

@@ -83,6 +83,35 @@ def folder_frames(root: Path, cameras=(2, 3)) -> list[Frame]:
     return frames
 
 
+def add_rig_options(parser) -> None:
+    """``--rig``, ``--rig-right`` and ``--lidar-extrinsic``: an unrectified rig's calibration
+    (:func:`lsn.rig.read_rig`), for the commands that read a pair."""
+    parser.add_argument("--rig", default=None,
+                        help="instead of --calib, for unrectified images: the rig's calibration "
+                        "(an OpenCV YAML with K1 D1 K2 D2 R T, a Kalibr camchain, or the left "
+                        "camera's ROS CameraInfo YAML with --rig-right); each pair is "
+                        "rectified first (lsn.rig)")
+    parser.add_argument("--rig-right", default=None,
+                        help="the right camera's ROS CameraInfo YAML, with --rig")
+    parser.add_argument("--lidar-extrinsic", default=None, metavar="FILE",
+                        help="with --rig: the Lidar -> left camera transform (12 or 16 numbers, "
+                        "or KITTI's calib_velo_to_cam.txt), if the rig file has none")
+
+
+def rig_from_args(args):
+    """The :class:`lsn.rig.Rig` of :func:`add_rig_options`' options, or None without
+    ``--rig`` (then the other two must be absent)."""
+    if args.rig is None:
+        for option in ("rig_right", "lidar_extrinsic"):
+            if getattr(args, option) is not None:
+                raise UsageError(f"--{option.replace('_', '-')}: only with --rig")
+        return None
+    from lsn.rig import read_rig
+
+    return read_rig(existing(args.rig, "--rig"), existing(args.rig_right, "--rig-right"),
+                    lidar=existing(args.lidar_extrinsic, "--lidar-extrinsic"))
+
+
 def read_image_arg(path: Path, what: str):
     """``lsn.io.read_image`` with a one-line error naming the argument."""
     import warnings

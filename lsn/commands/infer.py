@@ -65,7 +65,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from lsn.commands import UsageError, add_runtime_options, apply_runtime_options
-from lsn.commands.frames import Frame, LoadedFrame, existing, folder_frames, load_frame
+from lsn.commands.frames import (Frame, LoadedFrame, add_rig_options, existing, folder_frames,
+                                 load_frame, rig_from_args)
 from lsn.commands.model_options import (add_model_options, check_model_options,
                                         load_model_from_args)
 from lsn.commands.outputs import OUTPUT_KINDS, CloudOptions, outputs_complete, write_outputs
@@ -116,16 +117,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="calibration: a KITTI object/odometry/raw file, a KITTI raw date "
                         "folder, or lsn's format (P_left, P_right, T_velo_to_cam); projects "
                         "the scan and gives depth")
-    parser.add_argument("--rig", default=None,
-                        help="instead of --calib, for unrectified images: the rig's calibration "
-                        "(an OpenCV YAML with K1 D1 K2 D2 R T, a Kalibr camchain, or the left "
-                        "camera's ROS CameraInfo YAML with --rig-right); each pair is "
-                        "rectified first (lsn.rig)")
-    parser.add_argument("--rig-right", default=None,
-                        help="the right camera's ROS CameraInfo YAML, with --rig")
-    parser.add_argument("--lidar-extrinsic", default=None, metavar="FILE",
-                        help="with --rig: the Lidar -> left camera transform (12 or 16 numbers, "
-                        "or KITTI's calib_velo_to_cam.txt), if the rig file has none")
+    add_rig_options(parser)
     parser.add_argument("--focal", type=float, default=None,
                         help="focal length in px for depth, without a calibration file")
     parser.add_argument("--baseline", type=float, default=None,
@@ -218,20 +210,13 @@ def _bag_frames(args: argparse.Namespace) -> list[Frame]:
 
 def _rig(args: argparse.Namespace, frames: list[Frame]):
     """The :class:`lsn.rig.Rig` of ``--rig`` (None without), checked against the options."""
-    if args.rig is None:
-        for option in ("rig_right", "lidar_extrinsic"):
-            if getattr(args, option) is not None:
-                raise UsageError(f"--{option.replace('_', '-')}: only with --rig")
-        return None
-    if args.calib is not None or any(frame.calib is not None for frame in frames):
-        raise UsageError("--rig: the rig's calibration replaces --calib (and a folder's "
-                         "calib files): give one")
-    if args.focal is not None:
-        raise UsageError("--rig: the rig gives the focal length and baseline; drop --focal")
-    from lsn.rig import read_rig
-
-    return read_rig(existing(args.rig, "--rig"), existing(args.rig_right, "--rig-right"),
-                    lidar=existing(args.lidar_extrinsic, "--lidar-extrinsic"))
+    if args.rig is not None:
+        if args.calib is not None or any(frame.calib is not None for frame in frames):
+            raise UsageError("--rig: the rig's calibration replaces --calib (and a folder's "
+                             "calib files): give one")
+        if args.focal is not None:
+            raise UsageError("--rig: the rig gives the focal length and baseline; drop --focal")
+    return rig_from_args(args)
 
 
 def _check_output_options(args: argparse.Namespace) -> None:

@@ -57,6 +57,11 @@ class MergeNet(nn.Module):
         return self.layers((x - self.mean) / self.std)
 
 
+def taken(p: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """(H, W): each pixel's entry of ``p`` (H, W, 3) for the source it took (``source``)."""
+    return np.take_along_axis(p, source[..., None].astype(np.int64), -1)[..., 0]
+
+
 @dataclass
 class MergeModel:
     """A :class:`MergeNet` with its calibrations: merge ("rule", "learned") -> a
@@ -82,8 +87,7 @@ class MergeModel:
     def confidence(self, p: np.ndarray, source: np.ndarray, merge: str) -> np.ndarray:
         """(H, W) the probability that the source each pixel took (``source``, (H, W)) is
         within 3 px: its raw p of ``p`` (H, W, 3) through ``merge``'s calibration."""
-        took = np.take_along_axis(p, source[..., None].astype(np.int64), -1)[..., 0]
-        return apply_table(took, source, self.calibration.get(merge, {}), SOURCES)
+        return apply_table(taken(p, source), source, self.calibration.get(merge, {}), SOURCES)
 
 
 def load_merge_model(path: str | Path) -> MergeModel:
@@ -124,8 +128,7 @@ def choose(network: np.ndarray, classical: ClassicalDisparity, fill: np.ndarray,
                       np.where(valid, p[..., 1], -1.0), np.where(valid, -1.0, p[..., 2])], -1)
     source = np.argmax(p, -1).astype(np.uint8)
     out = np.choose(source, [network, np.where(valid, classical.disparity, 0.0), fill])
-    confidence = np.take_along_axis(p, source[..., None].astype(np.int64), -1)[..., 0]
-    return Merged(out.astype(np.float32), source, confidence.astype(np.float32))
+    return Merged(out.astype(np.float32), source, taken(p, source).astype(np.float32))
 
 
 def rule_confidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarray,

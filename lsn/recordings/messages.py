@@ -24,6 +24,12 @@ BAYER = {"bayer_rggb8": "COLOR_BayerBG2RGB", "bayer_bggr8": "COLOR_BayerRG2RGB",
              "bayer_gbrg8": "COLOR_BayerGR2RGB", "bayer_grbg8": "COLOR_BayerGB2RGB"}
 
 
+def _data(msg: Any) -> np.ndarray:
+    """A message's ``data`` as uint8 bytes (rosbags gives an array; a list or bytes also do)."""
+    data = msg.data if isinstance(msg.data, np.ndarray) else bytes(msg.data)
+    return np.frombuffer(data, np.uint8)
+
+
 def _rgb(image: np.ndarray, scale: float) -> np.ndarray:
     image = image.astype(np.float32) / scale
     if image.ndim == 2:
@@ -37,8 +43,7 @@ def decode_image(msg: Any, topic: str = "image") -> np.ndarray:
 
     encoding = str(msg.encoding).lower()
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
-    data = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data,
-                         np.uint8)
+    data = _data(msg)
     channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3,
                 "mono16": 1, "16uc1": 1, **{k: 1 for k in BAYER}}.get(encoding)
     if channels is None:
@@ -71,8 +76,7 @@ def decode_compressed(msg: Any, topic: str = "image") -> np.ndarray:
     """A ``sensor_msgs/CompressedImage`` (JPEG, PNG) as float32 (H, W, 3) RGB in [0, 1]."""
     import cv2
 
-    buffer = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data,
-                           np.uint8)
+    buffer = _data(msg)
     image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
     if image is None:
         raise InputError(f"{topic}: cannot decode the compressed image (format "
@@ -103,8 +107,7 @@ def decode_pointcloud2(msg: Any, topic: str = "points") -> np.ndarray:
                       "formats": [order + POINT_FIELD_TYPES[fields[n].datatype] for n in names],
                       "offsets": [int(fields[n].offset) for n in names],
                       "itemsize": int(msg.point_step)})
-    data = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data,
-                         np.uint8)
+    data = _data(msg)
     height, width, row_step = int(msg.height), int(msg.width), int(msg.row_step)
     if data.size < height * row_step or row_step < width * int(msg.point_step):
         raise InputError(f"{topic}: PointCloud2 data of {data.size} bytes, expected {height} rows "

@@ -187,10 +187,8 @@ def _from_kalibr(found: dict, path: Path, options: dict) -> Rig:
 def _from_ros(left: dict, right: dict, path: Path, options: dict) -> Rig:
     K1 = _matrix_of(left["camera_matrix"], 3, 3, "camera_matrix")
     K2 = _matrix_of(right["camera_matrix"], 3, 3, "right camera_matrix")
-    D1 = np.ravel(_matrix_of(left["distortion_coefficients"], 1,
-                             len(np.ravel(left["distortion_coefficients"]["data"])), "D"))
-    D2 = np.ravel(_matrix_of(right["distortion_coefficients"], 1,
-                             len(np.ravel(right["distortion_coefficients"]["data"])), "D"))
+    D1, D2 = (np.ravel(np.asarray(info["distortion_coefficients"]["data"], np.float64))
+              for info in (left, right))  # any count: the Rig checks it
     R1 = _matrix_of(left["rectification_matrix"], 3, 3, "rectification_matrix")
     R2 = _matrix_of(right["rectification_matrix"], 3, 3, "right rectification_matrix")
     P1 = _matrix_of(left["projection_matrix"], 3, 4, "projection_matrix")
