@@ -1,28 +1,37 @@
 """The paper's "Ablation study on the feedback loop" (Table 4): Type 1, Type 2 and the full
-model, trained alike and judged alike (:mod:`lsn.ablation`).
+model, each trained from one neutral start, three seeds a row, and judged with intervals.
 
-    python examples/feedback_loop.py                          # CPU scale (runs here)
+    python examples/feedback_loop.py                 # CPU scale: judges the committed runs
     python examples/feedback_loop.py --scale paper --root /data/kitti
 
 - Type 1: the raw Lidar as input and in the Lidar loss, no Verify pass;
 - Type 2: the raw Lidar as input, the Lidar loss on the points the Verify pass keeps;
 - Full model: Verify, filter, then Update on the cleaned Lidar (the paper's model).
 
-Beside the paper's columns, at CPU scale, what the paper could not measure: the precision
-and recall of the points a Verify pass of each trained network removes, against the
-simulator's label of the wrong points of the validation scenes' Lidar. Writes the markdown
-file ``--table`` and prints it.
+CPU scale (issue 32): every row is a shipped run spec (``lsn/specs/ablation-table4-<mode>.json``,
+one recipe, only ``feedback.mode`` differs) trained by ``pretraining/ablations/table4.sh``
+from the neutral start (``pretraining/ablations/neutral-supervised/``: stereo from synthetic
+ground truth, never a Lidar input nor a Lidar loss), the runs committed under ``--runs``; this
+script judges them (training first what is unfinished, from ``--start``): the network alone
+with the scenes' 64-line Lidar on the ``--split`` scenes (the report split: nothing was
+chosen on it), means and 95% intervals over scenes and seeds, the verdict from the paired
+intervals; the learning curves from the runs' logs; and, what the paper could not measure,
+the precision and recall of the points a Verify pass of each trained network removes against
+the simulator's labels. Writes the markdown file ``--table`` and prints it.
 """
 
 from __future__ import annotations
 
+import math
 import sys
+from pathlib import Path
 from typing import Sequence
 
 import torch
 
-from _ablation_cli import LINES, parse, publish, scale_from, train_and_judge
-from lsn.ablation import METRICS, Row, Scale, ordering, row_spec, table
+from _ablation_cli import REPO, parse, publish, scale_from, train_and_judge
+from lsn.ablation import (METRICS, Row, RunRow, interval_ordering, interval_table, judge,
+                          learning_curves, ordering, row_run_spec, table, trained_runs)
 from lsn.build import build_filter
 from lsn.data.validation import validation_scenes
 from lsn.pipeline.disparity_range import using_range
@@ -32,26 +41,40 @@ from lsn.pipeline.inputs import prepare_pair
 from lsn.pipeline.resize import resize_sparse_disparity
 
 NAME = "feedback_loop"
+PAPER_ROWS = {"Type 1": (0.0539, 0.0411, 0.0310, 0.0229),
+              "Type 2": (0.0468, 0.0401, 0.0302, 0.0226),
+              "Full model": (0.0350, 0.0287, 0.0198, 0.0126)}
+"""The paper's Table 4 (KITTI 141): Abs Rel, > 2, > 3, > 5 px."""
+
 ROWS = [
-    Row("Type 1", {"feedback": {"mode": "type1"}},
-        paper=dict(zip(METRICS, (0.0539, 0.0411, 0.0310, 0.0229)))),
-    Row("Type 2", {"feedback": {"mode": "type2"}},
-        paper=dict(zip(METRICS, (0.0468, 0.0401, 0.0302, 0.0226)))),
-    Row("Full model", {}, paper=dict(zip(METRICS, (0.0350, 0.0287, 0.0198, 0.0126)))),
+    Row("Type 1", {"feedback": {"mode": "type1"}}, paper=dict(zip(METRICS, PAPER_ROWS["Type 1"]))),
+    Row("Type 2", {"feedback": {"mode": "type2"}}, paper=dict(zip(METRICS, PAPER_ROWS["Type 2"]))),
+    Row("Full model", {}, paper=dict(zip(METRICS, PAPER_ROWS["Full model"]))),
 ]
+"""The rows at paper scale (trained in place by :mod:`lsn.ablation`)."""
+
+RUN_ROWS = [RunRow(name, f"ablation-table4-{mode}", mode, dict(zip(METRICS, PAPER_ROWS[name])))
+            for name, mode in (("Type 1", "type1"), ("Type 2", "type2"), ("Full model", "full"))]
+"""The rows at CPU scale: committed runs of one recipe."""
+
+ABLATIONS = REPO / "pretraining" / "ablations"
+START = ABLATIONS / "neutral-supervised" / "neutral-supervised.safetensors"
+RUNS = ABLATIONS / "table4" / START.stem
+SEEDS = (0, 1, 2)
+WINDOW = 100
+"""Steps a point of the learning curves averages."""
 
 
-def removed_points(net: torch.nn.Module, row: Row, scale: Scale, scenes: Sequence,
+def removed_points(net: torch.nn.Module, lidar_filter, scenes: Sequence,
                    size: float) -> dict[str, int]:
-    """The counts of a Verify pass of ``net`` (the row's filter) over ``scenes`` at ``size``
-    times their size, as the rows are judged: input points, wrong ones (the simulator's
-    label), removed ones, removed wrong ones; pooled over the scenes.
+    """The counts of a Verify pass of ``net`` (with ``lidar_filter``) over ``scenes`` at
+    ``size`` times their size, as the rows are judged: input points, wrong ones (the
+    simulator's label), removed ones, removed wrong ones; pooled over the scenes.
 
     A point moved to the working size keeps its label: where several land on one pixel the
-    nearest wins (:func:`lsn.pipeline.resize.resize_sparse_disparity`), so the pixel's point is wrong
-    when the nearest of the wrong points alone is that point.
+    nearest wins (:func:`lsn.pipeline.resize.resize_sparse_disparity`), so the pixel's point is
+    wrong when the nearest of the wrong points alone is that point.
     """
-    lidar_filter = build_filter(row_spec(row, scale).filter)
     counts = {"points": 0, "wrong": 0, "removed": 0, "removed_wrong": 0}
     for scene in scenes:
         full = torch.from_numpy(scene.lidar_left)[None, None]
@@ -75,49 +98,119 @@ def ratio(a: int, b: int) -> str:
     return f"{a / b:.4f}" if b else "-"
 
 
-def cleaning_table(rows: Sequence[Row], nets: dict[str, torch.nn.Module], scale: Scale,
-                   args) -> str:
-    """The precision and recall of the removed points, a markdown section."""
-    if args.scale == "paper":
-        return ("Precision and recall of the removed points: not measured at paper scale "
-                "(KITTI has no labels of wrong Lidar points; the CPU scale's simulated "
-                "Lidar has them).")
-    scenes = validation_scenes(args.root, lines=(LINES,), names=args.scenes)
+def cleaning_table(nets: dict[str, dict[int, torch.nn.Module]], scenes: Sequence,
+                   size: float) -> str:
+    """The precision and recall of the removed points on the scenes with a simulated Lidar
+    (the simulator labels its wrong points), every seed's network pooled, a markdown
+    section."""
+    labelled = [scene for scene in scenes if scene.lidar_wrong is not None]
+    if not labelled:
+        return "Precision and recall of the removed points: no scene with a simulated Lidar."
     head = ("| row | Lidar points | wrong (simulator) | removed | precision | recall |\n"
             "| --- | --- | --- | --- | --- | --- |")
-    counts = {row.name: removed_points(nets[row.name], row, scale, scenes, args.eval_scale)
-              for row in rows}
     lines = []
-    for row in rows:
-        c = counts[row.name]
+    for row in RUN_ROWS:
+        filter_spec = row_run_spec(row).model.filter
+        lidar_filter = build_filter(filter_spec)
+        c = {"points": 0, "wrong": 0, "removed": 0, "removed_wrong": 0}
+        for net in nets[row.name].values():
+            for key, value in removed_points(net, lidar_filter, labelled, size).items():
+                c[key] += value
         lines.append(f"| {row.name} | {c['points']} | {c['wrong']} | {c['removed']} | "
                      f"{ratio(c['removed_wrong'], c['removed'])} | "
                      f"{ratio(c['removed_wrong'], c['wrong'])} |")
     share = ratio(c["wrong"], c["points"])  # the same input points for every row
     return (f"Precision and recall of the points a Verify pass removes, against the "
             f"simulator's labels of the wrong points (off the truth by more than 1 px), which "
-            f"the paper could not measure: each row's trained network and its filter "
-            f"({row_spec(rows[-1], scale).filter.type}) on the same {len(scenes)} validation "
-            f"scenes at {args.eval_scale:g}x size, pooled over the scenes; precision = removed "
-            f"and wrong / removed, recall = removed and wrong / wrong. Type 1 trains without a "
-            f"Verify pass; its row is a test-time Verify pass of its trained network. A "
-            f"filter removing points at random would have a precision of {share} (the wrong "
-            f"share of the points).\n\n{head}\n" + "\n".join(lines))
+            f"the paper could not measure: each row's trained networks (every seed) and its "
+            f"filter ({filter_spec.type}) on the {len(labelled)} scenes with a "
+            f"simulated Lidar at {size:g}x size, pooled; precision = removed and wrong / "
+            f"removed, recall = removed and wrong / wrong. Type 1 trains without a Verify "
+            f"pass; its row is a test-time Verify pass of its trained network. A filter "
+            f"removing points at random would have a precision of {share} (the wrong share of "
+            f"the points).\n\n{head}\n" + "\n".join(lines))
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = parse(NAME, __doc__, argv)
-    scale = scale_from(args)
-    results, nets = train_and_judge(ROWS, scale, args)
-    start = row_spec(ROWS[-1], scale).feedback.start_step
+def curves_table(runs: Path, seeds: Sequence[int]) -> str:
+    """The learning curves: each row's training loss and Lidar term, mean over windows of
+    :data:`WINDOW` steps and over the seeds, a markdown section."""
+    parts = []
+    for key, label in (("loss", "training loss (all terms)"),
+                       ("lidar", "Lidar term L_l (frames with Lidar points)")):
+        curves = learning_curves(RUN_ROWS, seeds, runs, key=key, window=WINDOW)
+        windows = max(len(c) for c in curves.values())
+        head = ["row"] + [f"{w * WINDOW + 1}-{(w + 1) * WINDOW}" for w in range(windows)]
+        lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+        for name, curve in curves.items():
+            cells = ["-" if math.isnan(v) else f"{v:.4f}" for v in curve]
+            lines.append("| " + " | ".join([name] + cells + ["-"] * (windows - len(cells)))
+                         + " |")
+        parts.append(f"Learning curve, {label}, by steps (mean over the window and the "
+                     f"{len(seeds)} seeds):\n\n" + "\n".join(lines))
+    return "\n\n".join(parts)
+
+
+def extra_options(parser) -> None:
+    parser.add_argument("--runs", type=Path, default=RUNS,
+                        help="CPU scale: the committed runs (default: %(default)s)")
+    parser.add_argument("--start", type=Path, default=START,
+                        help="CPU scale: the neutral start an unfinished run trains from "
+                        "(default: %(default)s)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS),
+                        help="CPU scale: the training seeds of every row (default: 0 1 2)")
+    parser.add_argument("--split", choices=("tune", "report"), default="report",
+                        help="CPU scale: the validation scenes judged (default: report; "
+                        "the recipe was chosen without them)")
+
+
+def judged_runs(args) -> tuple[str, list[str], str]:
+    """CPU scale: the caption, the sections and the verdict of the committed runs."""
+    nets = trained_runs(RUN_ROWS, args.seeds, args.runs, None if args.smoke else args.start,
+                        steps=args.steps, progress=args.progress)
+    names = list(args.scenes) if args.smoke else None
+    scenes = validation_scenes(args.root, split="all" if args.smoke else args.split,
+                               lines=(64,), real_lines=(64,), seed=0, names=names)
+    judged = judge(nets, scenes, scale=args.eval_scale)
+    spec = row_run_spec(RUN_ROWS[-1])
+    note = (f"CPU scale: lidarstereonet-lite (D = {spec.model.matching.max_disparity}), from "
+            f"the neutral start {args.start.name} (stereo learned from synthetic ground "
+            f"truth, never a Lidar input nor a Lidar loss), {spec.train.steps} steps a row, batch 1, crop "
+            f"{spec.data.crop[0]}x{spec.data.crop[1]}, lr {spec.train.lr:g}, on the real KITTI "
+            f"raw frames with their scans, synthetic scenes (the scanner Lidar preset) and the "
+            f"unlabeled Middlebury 2014 pairs, seeds {' '.join(map(str, args.seeds))}; judged "
+            f"on the {len(scenes)} {args.split if not args.smoke else 'smoke'} scenes, the "
+            f"network alone with their 64-line Lidar, at {args.eval_scale:g}x size; mean over "
+            f"scenes of the mean over seeds, [95% interval] (two-stage bootstrap over scenes "
+            f"and seeds).")
     caption = ("Rows: Type 1 (the raw Lidar as input and in the Lidar loss, no Verify pass), "
                "Type 2 (the raw Lidar as input, the Lidar loss on the points the Verify pass "
                "keeps), Full model (Verify, filter, then Update on the cleaned Lidar); the "
-               f"filter acts from step {start}. The paper's figures are on KITTI 141.")
+               f"filter acts from step {spec.model.feedback.start_step}. The paper's figures "
+               f"are on KITTI 141.")
+    sections = [interval_table(RUN_ROWS, judged) + "\n\n" + note,
+                curves_table(args.runs, args.seeds),
+                cleaning_table(nets, scenes, args.eval_scale)]
+    return caption, sections, interval_ordering(RUN_ROWS, judged)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse(NAME, __doc__, argv, extra=extra_options)
+    if args.scale == "cpu":
+        caption, sections, verdict = judged_runs(args)
+    else:
+        scale = scale_from(args)
+        results, _ = train_and_judge(ROWS, scale, args)
+        caption = ("Rows: Type 1 (the raw Lidar as input and in the Lidar loss, no Verify "
+                   "pass), Type 2 (the raw Lidar as input, the Lidar loss on the points the "
+                   "Verify pass keeps), Full model (Verify, filter, then Update on the cleaned "
+                   "Lidar). The paper's figures are on KITTI 141.")
+        sections = [table(ROWS, results, scale),
+                    "Precision and recall of the removed points: not measured at paper scale "
+                    "(KITTI has no labels of wrong Lidar points; the CPU scale's simulated "
+                    "Lidar has them)."]
+        verdict = ordering(ROWS, results)
     return publish(args, "Ablation study on the feedback loop", "Table 4 (\"Ablation study "
-                   "on the feedback loop\")", caption,
-                   [table(ROWS, results, scale), cleaning_table(ROWS, nets, scale, args)],
-                   ordering(ROWS, results))
+                   "on the feedback loop\")", caption, sections, verdict)
 
 
 if __name__ == "__main__":

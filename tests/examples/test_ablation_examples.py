@@ -19,6 +19,7 @@ from shared_data import needs_shared_data
 
 TESTS = Path(__file__).resolve().parents[1]
 EXAMPLES = TESTS.parent / "examples"
+RUNS = TESTS.parent / "pretraining" / "ablations" / "table4" / "neutral-supervised"
 needs_data = needs_shared_data("middlebury2014_unlabeled")
 
 pytestmark = pytest.mark.slow
@@ -137,22 +138,55 @@ def check_document(text: str, source: str, scale: str) -> list[str]:
 
 
 # -- CPU scale, smoke ------------------------------------------------------------------------
+CELL = re.compile(r"(\d\.\d{4}) \[(\d\.\d{4}), (\d\.\d{4})\]")
+PAIR = re.compile(r"(.+) / (.+) (\d\.\d{3})x \[(\d\.\d{3}), (\d\.\d{3})\] "
+                  r"\((better|worse|not told apart)\)")
+
+
 @needs_data
-def test_feedback_loop(example, capsys, tmp_path, runs):
-    module, text = smoke(example, capsys, tmp_path, "feedback_loop", "--out", str(runs))
-    lines = check_document(text, "Table 4", "CPU")
-    found = check_table(text, module.ROWS)
-    assert module.ROWS[0].paper["kitti_bad3"] == 0.0310
-    assert "the filter acts from step 0" in text
-    assert "Type 1 trains without a Verify pass; its row is a test-time Verify pass" in text
+@pytest.mark.skipif(not all((RUNS / f"{m}-seed{s}" / "weights.safetensors").is_file()
+                            for m in ("full", "type1", "type2") for s in (0, 1, 2)),
+                    reason="the committed Table 4 runs are not all finished")
+def test_feedback_loop(example, capsys, tmp_path):
+    """Table 4 from the committed runs: each row's mean inside its interval, the paper's
+    figures beside them, the learning curves and the cleaning table, and a verdict that
+    follows from the pairs' intervals."""
+    module, text = smoke(example, capsys, tmp_path, "feedback_loop")
+    assert text.startswith("# Ablation study on the feedback loop\n")
+    assert "Regenerates Table 4" in text and "the filter acts from step 0" in text
+    header = ["row"] + [f"{LABELS[m]} (ours)" for m in METRICS] + [
+        f"{LABELS[m]} (paper)" for m in METRICS]
+    found = table_rows(text, header)
+    assert list(found) == ["Type 1", "Type 2", "Full model", "Input Lidar"]
+    for row in module.RUN_ROWS:
+        for value in found[row.name][:len(METRICS)]:
+            mean, low, high = map(float, CELL.fullmatch(value).groups())
+            assert low <= mean <= high
+        assert found[row.name][len(METRICS):] == [f"{row.paper[m]:.4f}" for m in METRICS]
+    assert re.search(r"^CPU scale: lidarstereonet-lite .*, 400 steps a row, .*seeds 0 1 2; "
+                     r"judged on the 1 smoke scenes", text, re.M), text
+    for what in ("training loss (all terms)", "Lidar term L_l"):
+        assert f"Learning curve, {what}" in text
+    curve = table_rows(text, ["row", "1-100", "101-200", "201-300", "301-400"])
+    assert list(curve) == ["Type 1", "Type 2", "Full model"]
     cleaning = table_rows(text, ["row", "Lidar points", "wrong (simulator)", "removed",
                                  "precision", "recall"])
     assert list(cleaning) == ["Type 1", "Type 2", "Full model"]
     for points, wrong, removed, *ratios in cleaning.values():
         assert int(points) > int(wrong) > 0 and 0 <= int(removed) <= int(points)
         assert all(r == "-" or 0 <= float(r) <= 1 for r in ratios)
-    assert len({cells[0] for cells in cleaning.values()}) == 1  # the same input points
-    check_ordering(lines[-1], module.ROWS, found)
+    verdict = text.splitlines()[-1]
+    head, pairs = verdict.split(" at this scale: ")
+    assert head.startswith("The paper's ordering by > 3 px (Full model < Type 2 < Type 1) ")
+    judged = [PAIR.fullmatch(p).groups() for p in pairs.rstrip(".").split("; ")]
+    assert [(a, b) for a, b, *_ in judged] == [("Full model", "Type 2"),
+                                               ("Full model", "Type 1"), ("Type 2", "Type 1")]
+    for *_, ratio, low, high, said in judged:
+        assert float(low) <= float(ratio) <= float(high)
+        assert said == ("better" if float(high) < 1 else "worse" if float(low) > 1
+                        else "not told apart") or abs(float(high) - 1) < 1e-3 or \
+            abs(float(low) - 1) < 1e-3   # printed to 3 decimals
+    assert head.endswith(" held") == all(p[-1] == "better" for p in judged)
 
 
 @needs_data

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from lsn.ablation import Row, Scale, _fit_inputs, row_spec, start_weights
+from lsn.ablation.scales import Row, Scale, _fit_inputs, row_spec, start_weights
 from lsn.pretrained import SHIPPED, read_weights
 
 
