@@ -24,18 +24,23 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import math
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
 import torch
 
-from lsn.ablation import CPU_SCENES, Row, Scale, cpu_scale, paper_scale, row_spec, train_row
+from lsn.ablation import (CPU_SCENES, Row, RunRow, Scale, cpu_scale, judge, learning_curves,
+                          paper_scale, row_run_spec, row_spec, train_row, trained_runs)
+from lsn.data.validation import validation_scenes
 from lsn.files import atomic_write_bytes
 
 EXAMPLES = Path(__file__).resolve().parent
 REPO = EXAMPLES.parent
+ABLATIONS = REPO / "pretraining" / "ablations"
+"""Where the committed runs of the CPU-scale tables are (``pretraining/ablations/tables.sh``)."""
 
 CPU_STEPS = inspect.signature(cpu_scale).parameters["steps"].default
 """Training steps of a row at CPU scale by default: :func:`lsn.ablation.cpu_scale`'s."""
@@ -160,6 +165,97 @@ def train_and_judge(rows: Sequence[Row], scale: Scale, args: argparse.Namespace
         nets[row.name] = train_row(row, scale, args.out, progress=args.progress)
         results[row.name] = scale.evaluate(nets[row.name], row)
     return results, nets
+
+
+@dataclass(frozen=True)
+class Committed:
+    """A table's committed runs at CPU scale (issue 32; :mod:`lsn.ablation.runs`).
+
+    Attributes:
+        rows: the rows, each a shipped run spec.
+        runs: the folder of their runs (``<row.folder>-seed<s>`` in it).
+        start: the weights every run starts from; None: the model's initialisation.
+        seeds: the training seeds of every row.
+        start_words: the start, in words, for the table's note.
+    """
+
+    rows: Sequence[RunRow]
+    runs: Path
+    start: Path | None
+    seeds: tuple[int, ...]
+    start_words: str
+
+
+def committed_options(committed: Committed) -> Callable[[argparse.ArgumentParser], None]:
+    """The options of an example judging ``committed`` (for :func:`parse`'s ``extra``):
+    ``--runs``, ``--seeds`` and ``--split``."""
+    def extra(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--runs", type=Path, default=committed.runs,
+                            help="CPU scale: the committed runs (default: %(default)s); an "
+                            "unfinished run is trained first, resumed where it stopped")
+        parser.add_argument("--seeds", type=int, nargs="+", default=list(committed.seeds),
+                            help="CPU scale: the training seeds of every row (default: "
+                            f"{' '.join(map(str, committed.seeds))})")
+        parser.add_argument("--split", choices=("tune", "report"), default="report",
+                            help="CPU scale: the validation scenes judged (default: report; "
+                            "the recipes were chosen without them)")
+    return extra
+
+
+def judge_committed(args: argparse.Namespace, committed: Committed):
+    """The committed runs of ``committed`` (``args.runs``, ``args.seeds``; in smoke mode
+    only what is finished, else trained first where unfinished) judged on the ``args.split``
+    scenes (smoke: :data:`SMOKE_SCENES`) with their 64-line Lidar, the network alone, at
+    ``args.eval_scale``: (row -> seed -> network, the scenes, metric -> row -> scene -> seed
+    -> value, the note under the table)."""
+    nets = trained_runs(committed.rows, args.seeds, args.runs, committed.start,
+                        train=not args.smoke, steps=args.steps, progress=args.progress)
+    names = list(args.scenes) if args.smoke else None
+    split = "smoke" if args.smoke else args.split
+    scenes = validation_scenes(args.root, split="all" if args.smoke else args.split,
+                               lines=(LINES,), real_lines=(LINES,), seed=0, names=names)
+    judged = judge(nets, scenes, scale=args.eval_scale)
+    spec = row_run_spec(committed.rows[0])
+    data = spec.data
+    note = (f"CPU scale: lidarstereonet-lite (D = {spec.model.matching.max_disparity}) from "
+            f"{committed.start_words}, {spec.train.steps} steps a row, batch 1, crop "
+            f"{data.crop[0]}x{data.crop[1]}, lr {spec.train.lr:g}, on the real KITTI raw "
+            f"frames with their scans, synthetic scenes (the scanner Lidar preset) and the "
+            f"unlabeled Middlebury 2014 pairs, seeds {' '.join(map(str, args.seeds))}; judged "
+            f"on the {len(scenes)} {split} scenes, the network alone with their {LINES}-line "
+            f"Lidar, at {args.eval_scale:g}x size; mean over scenes of the mean over seeds "
+            f"[95% interval] (two-stage bootstrap over scenes and seeds).")
+    return nets, scenes, judged, note
+
+
+CURVE_WINDOW = 100
+"""Steps a point of the learning curves averages."""
+
+TERMS = {"loss": "training loss (all terms)",
+         "lidar": "Lidar term L_l (frames with Lidar points)",
+         "warping": "warping term L_w"}
+
+
+def curves_section(committed: Committed, args: argparse.Namespace,
+                   terms: Sequence[str] = ("loss", "lidar")) -> str:
+    """The learning curves of the committed runs: each row's ``terms`` (of :data:`TERMS`),
+    mean over windows of :data:`CURVE_WINDOW` steps and over the seeds, a markdown section
+    (a table a term)."""
+    parts = []
+    for key in terms:
+        curves = learning_curves(committed.rows, args.seeds, args.runs, key=key,
+                                 window=CURVE_WINDOW)
+        windows = max(len(c) for c in curves.values())
+        head = ["row"] + [f"{w * CURVE_WINDOW + 1}-{(w + 1) * CURVE_WINDOW}"
+                          for w in range(windows)]
+        lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+        for name, curve in curves.items():
+            cells = ["-" if math.isnan(v) else f"{v:.4f}" for v in curve]
+            lines.append("| " + " | ".join([name] + cells + ["-"] * (windows - len(cells)))
+                         + " |")
+        parts.append(f"Learning curve, {TERMS[key]}, by steps (mean over the window and the "
+                     f"{len(args.seeds)} seeds):\n\n" + "\n".join(lines))
+    return "\n\n".join(parts)
 
 
 def start_share(row: Row, scale: Scale) -> float | None:

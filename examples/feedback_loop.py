@@ -9,10 +9,10 @@ model, each trained from one neutral start, three seeds a row, and judged with i
 - Full model: Verify, filter, then Update on the cleaned Lidar (the paper's model).
 
 CPU scale (issue 32): every row is a shipped run spec (``lsn/specs/ablation-table4-<mode>.json``,
-one recipe, only ``feedback.mode`` differs) trained by ``pretraining/ablations/table4.sh``
+one recipe, only ``feedback.mode`` differs) trained by ``pretraining/ablations/tables.sh table4``
 from the neutral start (``pretraining/ablations/neutral-supervised/``: stereo from synthetic
 ground truth, never a Lidar input nor a Lidar loss), the runs committed under ``--runs``; this
-script judges them (training first what is unfinished, from ``--start``): the network alone
+script judges them (training first what is unfinished): the network alone
 with the scenes' 64-line Lidar on the ``--split`` scenes (the report split: nothing was
 chosen on it), means and 95% intervals over scenes and seeds, the verdict from the paired
 intervals; the learning curves from the runs' logs; and, what the paper could not measure,
@@ -22,18 +22,16 @@ the simulator's labels. Writes the markdown file ``--table`` and prints it.
 
 from __future__ import annotations
 
-import math
 import sys
-from pathlib import Path
 from typing import Sequence
 
 import torch
 
-from _ablation_cli import REPO, parse, publish, scale_from, train_and_judge
-from lsn.ablation import (METRICS, Row, RunRow, interval_ordering, interval_table, judge,
-                          learning_curves, ordering, row_run_spec, table, trained_runs)
+from _ablation_cli import (ABLATIONS, Committed, committed_options, curves_section,
+                           judge_committed, parse, publish, scale_from, train_and_judge)
+from lsn.ablation import (METRICS, Row, RunRow, interval_ordering, interval_table, ordering,
+                          row_run_spec, table)
 from lsn.build import build_filter
-from lsn.data.validation import validation_scenes
 from lsn.pipeline.disparity_range import using_range
 from lsn.filters.loop import clean_lidar
 from lsn.pipeline.inference import right_lidar_from_left, working_range
@@ -57,12 +55,11 @@ RUN_ROWS = [RunRow(name, f"ablation-table4-{mode}", mode, dict(zip(METRICS, PAPE
             for name, mode in (("Type 1", "type1"), ("Type 2", "type2"), ("Full model", "full"))]
 """The rows at CPU scale: committed runs of one recipe."""
 
-ABLATIONS = REPO / "pretraining" / "ablations"
 START = ABLATIONS / "neutral-supervised" / "neutral-supervised.safetensors"
-RUNS = ABLATIONS / "table4" / START.stem
-SEEDS = (0, 1, 2)
-WINDOW = 100
-"""Steps a point of the learning curves averages."""
+COMMITTED = Committed(RUN_ROWS, ABLATIONS / "table4" / START.stem, START, (0, 1, 2),
+                      f"the neutral start {START.name} (stereo learned from synthetic ground "
+                      "truth, never a Lidar input nor a Lidar loss)")
+"""The runs of ``pretraining/ablations/tables.sh table4``."""
 
 
 def removed_points(net: torch.nn.Module, lidar_filter, scenes: Sequence,
@@ -131,70 +128,22 @@ def cleaning_table(nets: dict[str, dict[int, torch.nn.Module]], scenes: Sequence
             f"the points).\n\n{head}\n" + "\n".join(lines))
 
 
-def curves_table(runs: Path, seeds: Sequence[int]) -> str:
-    """The learning curves: each row's training loss and Lidar term, mean over windows of
-    :data:`WINDOW` steps and over the seeds, a markdown section."""
-    parts = []
-    for key, label in (("loss", "training loss (all terms)"),
-                       ("lidar", "Lidar term L_l (frames with Lidar points)")):
-        curves = learning_curves(RUN_ROWS, seeds, runs, key=key, window=WINDOW)
-        windows = max(len(c) for c in curves.values())
-        head = ["row"] + [f"{w * WINDOW + 1}-{(w + 1) * WINDOW}" for w in range(windows)]
-        lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
-        for name, curve in curves.items():
-            cells = ["-" if math.isnan(v) else f"{v:.4f}" for v in curve]
-            lines.append("| " + " | ".join([name] + cells + ["-"] * (windows - len(cells)))
-                         + " |")
-        parts.append(f"Learning curve, {label}, by steps (mean over the window and the "
-                     f"{len(seeds)} seeds):\n\n" + "\n".join(lines))
-    return "\n\n".join(parts)
-
-
-def extra_options(parser) -> None:
-    parser.add_argument("--runs", type=Path, default=RUNS,
-                        help="CPU scale: the committed runs (default: %(default)s)")
-    parser.add_argument("--start", type=Path, default=START,
-                        help="CPU scale: the neutral start an unfinished run trains from "
-                        "(default: %(default)s)")
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS),
-                        help="CPU scale: the training seeds of every row (default: 0 1 2)")
-    parser.add_argument("--split", choices=("tune", "report"), default="report",
-                        help="CPU scale: the validation scenes judged (default: report; "
-                        "the recipe was chosen without them)")
-
-
 def judged_runs(args) -> tuple[str, list[str], str]:
     """CPU scale: the caption, the sections and the verdict of the committed runs."""
-    nets = trained_runs(RUN_ROWS, args.seeds, args.runs, None if args.smoke else args.start,
-                        steps=args.steps, progress=args.progress)
-    names = list(args.scenes) if args.smoke else None
-    scenes = validation_scenes(args.root, split="all" if args.smoke else args.split,
-                               lines=(64,), real_lines=(64,), seed=0, names=names)
-    judged = judge(nets, scenes, scale=args.eval_scale)
-    spec = row_run_spec(RUN_ROWS[-1])
-    note = (f"CPU scale: lidarstereonet-lite (D = {spec.model.matching.max_disparity}), from "
-            f"the neutral start {args.start.name} (stereo learned from synthetic ground "
-            f"truth, never a Lidar input nor a Lidar loss), {spec.train.steps} steps a row, batch 1, crop "
-            f"{spec.data.crop[0]}x{spec.data.crop[1]}, lr {spec.train.lr:g}, on the real KITTI "
-            f"raw frames with their scans, synthetic scenes (the scanner Lidar preset) and the "
-            f"unlabeled Middlebury 2014 pairs, seeds {' '.join(map(str, args.seeds))}; judged "
-            f"on the {len(scenes)} {args.split if not args.smoke else 'smoke'} scenes, the "
-            f"network alone with their 64-line Lidar, at {args.eval_scale:g}x size; mean over "
-            f"scenes of the mean over seeds, [95% interval] (two-stage bootstrap over scenes "
-            f"and seeds).")
+    nets, scenes, judged, note = judge_committed(args, COMMITTED)
+    start = row_run_spec(RUN_ROWS[-1]).model.feedback.start_step
     caption = ("Rows: Type 1 (the raw Lidar as input and in the Lidar loss, no Verify pass), "
                "Type 2 (the raw Lidar as input, the Lidar loss on the points the Verify pass "
                "keeps), Full model (Verify, filter, then Update on the cleaned Lidar); the "
-               f"filter acts from step {spec.model.feedback.start_step}. The paper's figures "
-               f"are on KITTI 141.")
+               f"filter acts from step {start}. The paper's figures are on KITTI 141.")
     sections = [interval_table(RUN_ROWS, judged) + "\n\n" + note,
-                curves_table(args.runs, args.seeds),
+                curves_section(COMMITTED, args),
                 cleaning_table(nets, scenes, args.eval_scale)]
     return caption, sections, interval_ordering(RUN_ROWS, judged)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse(NAME, __doc__, argv, extra=extra_options)
+    args = parse(NAME, __doc__, argv, extra=committed_options(COMMITTED))
     if args.scale == "cpu":
         caption, sections, verdict = judged_runs(args)
     else:

@@ -75,11 +75,11 @@ def steps_done(folder: str | Path) -> int:
     return max(steps, default=0)
 
 
-def train_run(row: RunRow, seed: int, runs: str | Path, start: str | Path, *,
+def train_run(row: RunRow, seed: int, runs: str | Path, start: str | Path | None, *,
               steps: int | None = None, progress: bool = False) -> Path:
-    """Train (or resume) seed ``seed`` of ``row`` from ``start`` into its run folder and export
-    its weights (what ``lsn train`` does with the module's options); returns the weights'
-    path. A finished run only exports again."""
+    """Train (or resume) seed ``seed`` of ``row`` from ``start`` (None: the model's
+    initialisation) into its run folder and export its weights (what ``lsn train`` does with
+    the module's options); returns the weights' path. A finished run only exports again."""
     from lsn.files import atomic_write_bytes
     from lsn.pretrained import save_weights
     from lsn.training.trainer import Trainer
@@ -87,24 +87,27 @@ def train_run(row: RunRow, seed: int, runs: str | Path, start: str | Path, *,
     spec = row_run_spec(row, steps=steps, seed=seed)
     folder = run_folder(runs, row, seed)
     trainer = Trainer(spec.model, spec.data.build(train=True), out_dir=folder,
-                      options=spec.train, init=str(start), progress=progress)
+                      options=spec.train, init=None if start is None else str(start),
+                      progress=progress)
     atomic_write_bytes(folder / "run.json", spec.model_dump_json(indent=2).encode())
     trainer.fit()
     weights = folder / "weights.safetensors"
+    origin = "" if start is None else f" --init {start}"
     save_weights(weights, trainer.net, trainer.spec,
-                 notes=f"lsn train {row.spec} --init {start} --seed {seed}, step "
-                 f"{trainer.step}; run spec: {spec.model_dump_json()}")
+                 notes=f"lsn train {row.spec}{origin} --seed {seed}, step {trainer.step}; "
+                 f"run spec: {spec.model_dump_json()}")
     return weights
 
 
 def trained_runs(rows: Sequence[RunRow], seeds: Sequence[int], runs: str | Path,
-                 start: str | Path | None, *, steps: int | None = None,
+                 start: str | Path | None, *, train: bool = True, steps: int | None = None,
                  progress: bool = False) -> dict[str, dict[int, torch.nn.Module]]:
     """Every row's network of every seed, in eval mode: the committed weights where a run has
-    finished its spec's steps (or ``steps``), else trained (resumed) from ``start`` first.
+    finished its spec's steps (or ``steps``), else, with ``train``, trained (resumed) from
+    ``start`` (None: the initialisation) first.
 
     Raises:
-        InputError: a run is unfinished and ``start`` is None or missing.
+        InputError: a run is unfinished and ``train`` is False, or ``start`` is missing.
     """
     from lsn.factory import create_model
 
@@ -115,10 +118,11 @@ def trained_runs(rows: Sequence[RunRow], seeds: Sequence[int], runs: str | Path,
             weights = folder / "weights.safetensors"
             want = row_run_spec(row, steps=steps, seed=seed).train.steps
             if not (weights.is_file() and steps_done(folder) >= want):
-                if start is None or not Path(start).is_file():
-                    raise InputError(f"start: row {row.name!r} seed {seed} is unfinished in "
+                if not train or (start is not None and not Path(start).is_file()):
+                    why = "training is off" if not train else f"its start {start} is missing"
+                    raise InputError(f"runs: row {row.name!r} seed {seed} is unfinished in "
                                      f"{folder} ({steps_done(folder)} of {want} steps) and "
-                                     f"needs its start weights to train, got {start}")
+                                     f"{why}")
                 weights = train_run(row, seed, runs, start, steps=steps, progress=progress)
             nets.setdefault(row.name, {})[int(seed)] = create_model(None, pretrained=weights)
     return nets

@@ -66,16 +66,28 @@ def test_a_run_trains_once_a_seed_resumes_and_is_reused(row_and_start, tmp_path)
     assert any(not torch.equal(seeds[0][k], started[k]) for k in started)  # it trained
 
     stamp = (run_folder(runs, row, 0) / "weights.safetensors").stat().st_mtime_ns
-    again = trained_runs([row], [0], runs, None)  # finished: reused, no start needed
+    again = trained_runs([row], [0], runs, None, train=False)  # finished: reused
     assert (run_folder(runs, row, 0) / "weights.safetensors").stat().st_mtime_ns == stamp
     state = again["Full model"][0].state_dict()
     assert all(torch.equal(state[k], seeds[0][k]) for k in seeds[0])
 
-    with pytest.raises(InputError, match=r"unfinished .* \(2 of 3 steps\) and needs its start"):
-        trained_runs([row], [0], runs, None, steps=3)
+    with pytest.raises(InputError, match=r"unfinished .* \(2 of 3 steps\) and training is off"):
+        trained_runs([row], [0], runs, start, train=False, steps=3)
+    with pytest.raises(InputError, match=r"unfinished .* its start .*gone.safetensors is missing"):
+        trained_runs([row], [0], runs, tmp_path / "gone.safetensors", steps=3)
     trained_runs([row], [0], runs, start, steps=3)  # resumed from step 2
     log = (run_folder(runs, row, 0) / "log.jsonl").read_text().splitlines()
     assert [json.loads(line)["step"] for line in log] == [1, 2, 3]
+
+
+def test_a_run_without_a_start_trains_from_the_initialisation(row_and_start, tmp_path):
+    row, start = row_and_start
+    net = trained_runs([row], [0], tmp_path, None)["Full model"][0]
+    notes = json.loads((run_folder(tmp_path, row, 0) / "weights.json").read_text())["notes"]
+    assert "--init" not in notes and "--seed 0, step 2" in notes
+    started = read_weights(start).state_dict
+    state = net.state_dict()
+    assert any(not torch.equal(state[k], started[k]) for k in started)
 
 
 def test_learning_curves_average_each_window_then_the_seeds(tmp_path):
