@@ -8,7 +8,7 @@ into ``<runs>/<folder>-seed<s>/`` exactly as::
     lsn train <spec> --init <start> --seed <s> --out <runs>/<folder>-seed<s> \\
         --export <runs>/<folder>-seed<s>/weights.safetensors
 
-(``pretraining/ablations/table4.sh`` runs those commands in the background; :func:`train_run`
+(``pretraining/ablations/tables.sh TABLE`` runs those commands in the background; :func:`train_run`
 is the same in-process, for what is missing.) A run folder holds ``last.pt`` (resumable),
 ``log.jsonl`` (a record a step: the loss and its terms), ``run.json`` (the run spec) and
 ``weights.safetensors`` (what the table judges).

@@ -57,7 +57,7 @@ def test_the_tables_share_the_data_and_the_schedule_but_for_the_start_and_the_st
     table4 = run_spec(shipped_spec("ablation-table4-full"))
     table5 = run_spec(shipped_spec("ablation-table5-all"))
     assert table4.data == table5.data and table4.data.lidar
-    assert (table4.train.steps, table5.train.steps) == (400, 1500)  # from a start / from init
+    assert (table4.train.steps, table5.train.steps) == (800, 1500)  # from a start / from init
     assert table4.model.feedback.mode == "full" and table5.model.feedback.mode == "type1"
     neutral = run_spec(shipped_spec("ablation-neutral-supervised"))
     assert neutral.model.loss.lidar is None and not neutral.data.lidar  # never a Lidar

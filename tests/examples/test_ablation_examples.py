@@ -144,13 +144,12 @@ PAIR = re.compile(r"(.+) / (.+) (\d\.\d{3})x \[(\d\.\d{3}), (\d\.\d{3})\] "
 
 
 @needs_data
-@pytest.mark.skipif(not all((RUNS / f"{m}-seed{s}" / "weights.safetensors").is_file()
-                            for m in ("full", "type1", "type2") for s in (0, 1, 2)),
-                    reason="the committed Table 4 runs are not all finished")
 def test_feedback_loop(example, capsys, tmp_path):
     """Table 4 from the committed runs: each row's mean inside its interval, the paper's
     figures beside them, the learning curves and the cleaning table, and a verdict that
     follows from the pairs' intervals."""
+    assert all((RUNS / f"{m}-seed{s}" / "weights.safetensors").is_file()
+               for m in ("full", "type1", "type2") for s in (0, 1, 2))  # committed
     module, text = smoke(example, capsys, tmp_path, "feedback_loop")
     assert text.startswith("# Ablation study on the feedback loop\n")
     assert "Regenerates Table 4" in text and "the filter acts from step 0" in text
@@ -163,11 +162,11 @@ def test_feedback_loop(example, capsys, tmp_path):
             mean, low, high = map(float, CELL.fullmatch(value).groups())
             assert low <= mean <= high
         assert found[row.name][len(METRICS):] == [f"{row.paper[m]:.4f}" for m in METRICS]
-    assert re.search(r"^CPU scale: lidarstereonet-lite .*, 400 steps a row, .*seeds 0 1 2; "
+    assert re.search(r"^CPU scale: lidarstereonet-lite .*, 800 steps a row, .*seeds 0 1 2; "
                      r"judged on the 1 smoke scenes", text, re.M), text
     for what in ("training loss (all terms)", "Lidar term L_l"):
         assert f"Learning curve, {what}" in text
-    curve = table_rows(text, ["row", "1-100", "101-200", "201-300", "301-400"])
+    curve = table_rows(text, ["row"] + [f"{w * 100 + 1}-{w * 100 + 100}" for w in range(8)])
     assert list(curve) == ["Type 1", "Type 2", "Full model"]
     cleaning = table_rows(text, ["row", "Lidar points", "wrong (simulator)", "removed",
                                  "precision", "recall"])
