@@ -32,8 +32,9 @@ from typing import Callable, Sequence
 
 import torch
 
-from lsn.ablation import (CPU_SCENES, Row, RunRow, Scale, cpu_scale, judge, learning_curves,
-                          paper_scale, row_run_spec, row_spec, train_row, trained_runs)
+from lsn.ablation import (CPU_SCENES, LIDAR_ROW, Row, RunRow, Scale, cpu_scale, judge,
+                          learning_curves, paper_scale, row_run_spec, row_spec, train_row,
+                          trained_runs)
 from lsn.data.validation import validation_scenes
 from lsn.files import atomic_write_bytes
 
@@ -202,29 +203,33 @@ def committed_options(committed: Committed) -> Callable[[argparse.ArgumentParser
     return extra
 
 
-def judge_committed(args: argparse.Namespace, committed: Committed):
+def judge_committed(args: argparse.Namespace, committed: Committed,
+                    verified: dict[str, str] | None = None):
     """The committed runs of ``committed`` (``args.runs``, ``args.seeds``; in smoke mode
     only what is finished, else trained first where unfinished) judged on the ``args.split``
     scenes (smoke: :data:`SMOKE_SCENES`) with their 64-line Lidar, the network alone, at
-    ``args.eval_scale``: (row -> seed -> network, the scenes, metric -> row -> scene -> seed
-    -> value, the note under the table)."""
+    ``args.eval_scale``; ``verified`` adds rows (new name -> a row's name) of a row's networks
+    judged with a Verify pass at test. Returns (row -> seed -> network, the scenes, metric
+    -> row -> scene -> seed -> value, the note under the table)."""
     nets = trained_runs(committed.rows, args.seeds, args.runs, committed.start,
                         train=not args.smoke, steps=args.steps, progress=args.progress)
     names = list(args.scenes) if args.smoke else None
     split = "smoke" if args.smoke else args.split
     scenes = validation_scenes(args.root, split="all" if args.smoke else args.split,
                                lines=(LINES,), real_lines=(LINES,), seed=0, names=names)
-    judged = judge(nets, scenes, scale=args.eval_scale)
+    extra = {name: nets[row] for name, row in (verified or {}).items()}
+    judged = judge({**nets, **extra}, scenes, scale=args.eval_scale, verified=set(extra))
     spec = row_run_spec(committed.rows[0])
     data = spec.data
     note = (f"CPU scale: lidarstereonet-lite (D = {spec.model.matching.max_disparity}) from "
-            f"{committed.start_words}, {spec.train.steps} steps a row, batch 1, crop "
+            f"{committed.start_words}, {args.steps or spec.train.steps} steps a row, batch 1, crop "
             f"{data.crop[0]}x{data.crop[1]}, lr {spec.train.lr:g}, on the real KITTI raw "
             f"frames with their scans, synthetic scenes (the scanner Lidar preset) and the "
             f"unlabeled Middlebury 2014 pairs, seeds {' '.join(map(str, args.seeds))}; judged "
             f"on the {len(scenes)} {split} scenes, the network alone with their {LINES}-line "
-            f"Lidar, at {args.eval_scale:g}x size; mean over scenes of the mean over seeds "
-            f"[95% interval] (two-stage bootstrap over scenes and seeds).")
+            f"Lidar, at {args.eval_scale:g}x size (the {LIDAR_ROW} row: the input Lidar on its "
+            f"own points); mean over scenes of the mean over seeds [95% interval] (two-stage "
+            f"bootstrap over scenes and seeds).")
     return nets, scenes, judged, note
 
 

@@ -55,6 +55,10 @@ RUN_ROWS = [RunRow(name, f"ablation-table4-{mode}", mode, dict(zip(METRICS, PAPE
             for name, mode in (("Type 1", "type1"), ("Type 2", "type2"), ("Full model", "full"))]
 """The rows at CPU scale: committed runs of one recipe."""
 
+VERIFIED = RunRow("Full model, Verify at test", RUN_ROWS[-1].spec, RUN_ROWS[-1].folder)
+"""The full model's runs judged with the loop at test too (a Verify pass cleans the input
+Lidar first): the paper drops the loop at test, finding "no performance drop"."""
+
 START = ABLATIONS / "neutral-supervised" / "neutral-supervised.safetensors"
 COMMITTED = Committed(RUN_ROWS, ABLATIONS / "table4" / START.stem, START, (0, 1, 2),
                       f"the neutral start {START.name} (stereo learned from synthetic ground "
@@ -130,13 +134,16 @@ def cleaning_table(nets: dict[str, dict[int, torch.nn.Module]], scenes: Sequence
 
 def judged_runs(args) -> tuple[str, list[str], str]:
     """CPU scale: the caption, the sections and the verdict of the committed runs."""
-    nets, scenes, judged, note = judge_committed(args, COMMITTED)
+    nets, scenes, judged, note = judge_committed(args, COMMITTED, verified={
+        VERIFIED.name: RUN_ROWS[-1].name})
     start = row_run_spec(RUN_ROWS[-1]).model.feedback.start_step
     caption = ("Rows: Type 1 (the raw Lidar as input and in the Lidar loss, no Verify pass), "
                "Type 2 (the raw Lidar as input, the Lidar loss on the points the Verify pass "
                "keeps), Full model (Verify, filter, then Update on the cleaned Lidar); the "
                f"filter acts from step {start}. The paper's figures are on KITTI 141.")
-    sections = [interval_table(RUN_ROWS, judged) + "\n\n" + note,
+    sections = [interval_table([*RUN_ROWS, VERIFIED], judged) + "\n\n" + note + " "
+                f"{VERIFIED.name}: the Full model's networks with a Verify pass at test "
+                f"(the loop kept at test; the rows above drop it, as the paper does).",
                 curves_section(COMMITTED, args),
                 cleaning_table(nets, scenes, args.eval_scale)]
     return caption, sections, interval_ordering(RUN_ROWS, judged)

@@ -10,7 +10,7 @@ A / B lies below 1, worse where it lies above, and *not told apart* where it hol
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import Any, Collection, Mapping, Sequence
 
 import torch
 
@@ -27,7 +27,8 @@ Judged = dict[str, dict[str, dict[str, dict[int, float]]]]
 
 
 def judge(nets: Mapping[str, Mapping[int, torch.nn.Module]], scenes: Sequence[Any], *,
-          scale: float = 0.5, metrics: Sequence[str] = METRICS) -> Judged:
+          scale: float = 0.5, metrics: Sequence[str] = METRICS,
+          verified: Collection[str] = ()) -> Judged:
     """Every network of every row and seed on every validation scene, the network alone
     (:func:`lsn.evaluation.evaluate_model`, at ``scale`` times the scenes' size, judged at
     their full size) with the scene's own input Lidar; and the input Lidar itself as the
@@ -35,6 +36,9 @@ def judge(nets: Mapping[str, Mapping[int, torch.nn.Module]], scenes: Sequence[An
 
     Args:
         nets: row name -> seed -> network (eval mode).
+        verified: rows judged with the feedback loop at test too (a Verify pass cleans the
+            input Lidar first, ``clean_lidar=True``); the others are the core architecture
+            on the raw Lidar, as the paper judges.
         scenes: :class:`lsn.data.validation.ValidationScene` s, one version each (their names
             are the keys).
 
@@ -50,7 +54,8 @@ def judge(nets: Mapping[str, Mapping[int, torch.nn.Module]], scenes: Sequence[An
     out: Judged = {m: {} for m in metrics}
     for row, by_seed in nets.items():
         for seed, net in by_seed.items():
-            records = evaluate_model(net, samples, scale=scale)["per_image"]
+            records = evaluate_model(net, samples, scale=scale,
+                                     clean_lidar=True if row in verified else None)["per_image"]
             for record in records:
                 for m in metrics:
                     out[m].setdefault(row, {}).setdefault(record["name"], {})[seed] = \

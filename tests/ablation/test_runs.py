@@ -134,6 +134,12 @@ def test_judge_scores_every_scene_and_seed_as_evaluate_model_does():
                     lidar = judged[m][LIDAR_ROW][record["name"]]
                     assert lidar[seed] == pytest.approx(record["lidar_metrics"][m])
     assert set(judged["kitti_bad3"][LIDAR_ROW]["a@64"]) == {0, 1}  # every seed judged it
+    verified = judge({"A": {0: nets["A"][0]}}, scenes, scale=1.0, verified={"A"},
+                     metrics=("kitti_bad3",))["kitti_bad3"]["A"]
+    direct = evaluate_model(nets["A"][0], [_scene_sample(s, 64) for s in scenes],
+                            clean_lidar=True)["per_image"]
+    assert [verified[r["name"]][0] for r in direct] == pytest.approx(
+        [r["metrics"]["kitti_bad3"] for r in direct])
     with pytest.raises(InputError, match="scenes: expected one version a scene"):
         judge(nets, [scenes[0], scenes[0]])
     with pytest.raises(InputError, match="scenes: expected at least one"):

@@ -156,7 +156,8 @@ def test_feedback_loop(example, capsys, tmp_path):
     header = ["row"] + [f"{LABELS[m]} (ours)" for m in METRICS] + [
         f"{LABELS[m]} (paper)" for m in METRICS]
     found = table_rows(text, header)
-    assert list(found) == ["Type 1", "Type 2", "Full model", "Input Lidar"]
+    assert list(found) == ["Type 1", "Type 2", "Full model", "Full model, Verify at test",
+                           "Input Lidar"]
     for row in module.RUN_ROWS:
         for value in found[row.name][:len(METRICS)]:
             mean, low, high = map(float, CELL.fullmatch(value).groups())
