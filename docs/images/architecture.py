@@ -101,7 +101,7 @@ row(66, [("cli.py, commands/", ["demo  train  infer  eval  list  spec",
 
 band(146, 76, "pipelines", PIPE)
 row(152, [("fusion.py", ["lsn.fuse"], 120), ("evaluation.py", ["metric tables"], 135),
-          ("ablation.py", ["paper tables, 2 scales"], 185), ("demo.py", ["lsn demo"], 100),
+          ("ablation/", ["paper tables, runs, intervals"], 185), ("demo.py", ["lsn demo"], 100),
           ("viz.py", ["pictures"], 85)], 64)
 
 band(232, 96, "training,", RUN, "inference")
