@@ -237,8 +237,7 @@ CURVE_WINDOW = 100
 """Steps a point of the learning curves averages."""
 
 TERMS = {"loss": "training loss (all terms)",
-         "lidar": "Lidar term L_l (frames with Lidar points)",
-         "warping": "warping term L_w"}
+         "lidar": "Lidar term L_l (frames with Lidar points)"}
 
 
 def curves_section(committed: Committed, args: argparse.Namespace,

@@ -23,6 +23,7 @@ the simulator's labels. Writes the markdown file ``--table`` and prints it.
 from __future__ import annotations
 
 import sys
+from collections import Counter
 from typing import Sequence
 
 import torch
@@ -113,10 +114,8 @@ def cleaning_table(nets: dict[str, dict[int, torch.nn.Module]], scenes: Sequence
     for row in RUN_ROWS:
         filter_spec = row_run_spec(row).model.filter
         lidar_filter = build_filter(filter_spec)
-        c = {"points": 0, "wrong": 0, "removed": 0, "removed_wrong": 0}
-        for net in nets[row.name].values():
-            for key, value in removed_points(net, lidar_filter, labelled, size).items():
-                c[key] += value
+        c = sum((Counter(removed_points(net, lidar_filter, labelled, size))
+                 for net in nets[row.name].values()), Counter())
         lines.append(f"| {row.name} | {c['points']} | {c['wrong']} | {c['removed']} | "
                      f"{ratio(c['removed_wrong'], c['removed'])} | "
                      f"{ratio(c['removed_wrong'], c['wrong'])} |")

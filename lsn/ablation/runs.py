@@ -117,12 +117,12 @@ def trained_runs(rows: Sequence[RunRow], seeds: Sequence[int], runs: str | Path,
             folder = run_folder(runs, row, seed)
             weights = folder / "weights.safetensors"
             want = row_run_spec(row, steps=steps, seed=seed).train.steps
-            if not (weights.is_file() and steps_done(folder) >= want):
+            done = steps_done(folder)
+            if not (weights.is_file() and done >= want):
                 if not train or (start is not None and not Path(start).is_file()):
                     why = "training is off" if not train else f"its start {start} is missing"
                     raise InputError(f"runs: row {row.name!r} seed {seed} is unfinished in "
-                                     f"{folder} ({steps_done(folder)} of {want} steps) and "
-                                     f"{why}")
+                                     f"{folder} ({done} of {want} steps) and {why}")
                 weights = train_run(row, seed, runs, start, steps=steps, progress=progress)
             nets.setdefault(row.name, {})[int(seed)] = create_model(None, pretrained=weights)
     return nets
