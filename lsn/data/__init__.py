@@ -27,8 +27,8 @@ from lsn.data.geometry import (LidarProjection, depth_to_disparity, disparity_to
                                lidar_to_disparity, project_lidar, project_points, reduce_lines,
                                scan_lines, zbuffer)
 from lsn.data.visibility import hidden_points, remove_hidden_points
-from lsn.data.kitti import (Kitti141, Kitti2012, Kitti2015, KittiDepthCompletion, KittiObject,
-                            KittiOdometry, KittiRaw)
+from lsn.data.kitti import (Kitti141, Kitti2012, Kitti2015, Kitti2015Scans,
+                            KittiDepthCompletion, KittiObject, KittiOdometry, KittiRaw)
 from lsn.data.middlebury import Middlebury, read_middlebury_calibration
 from lsn.data.middlebury_classic import MiddleburyClassic
 from lsn.data.sample import (Sample, StereoDataset, check_sample, collate, make_sample,
@@ -38,7 +38,7 @@ from lsn.data.synthetic import SyntheticScenes
 from lsn.data.synthia import Synthia
 
 __all__ = [
-    "Calibration", "ETH3D", "Interleave", "Kitti141", "Kitti2012", "Kitti2015",
+    "Calibration", "ETH3D", "Interleave", "Kitti141", "Kitti2012", "Kitti2015", "Kitti2015Scans",
     "KittiDepthCompletion", "KittiObject", "LidarProjection", "KittiOdometry", "KittiRaw", "Middlebury",
     "MiddleburyClassic", "Sample", "StereoDataset", "StereoFolder", "SyntheticScenes", "Synthia",
     "check_sample", "collate", "depth_to_disparity", "disparity_to_depth", "disparity_to_points",

@@ -26,7 +26,7 @@ from __future__ import annotations
 import functools
 import inspect
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Sequence
 
 import numpy as np
 import torch
@@ -34,7 +34,7 @@ from torch import Tensor
 
 from lsn.checks import check_floating, check_tensor
 from lsn.data.calibration import Calibration
-from lsn.data.kitti_constants import KITTI_LINES, KITTI_SEAM_AZIMUTH
+from lsn.data.kitti_constants import HDL64_BEAM_ELEVATIONS, KITTI_LINES, KITTI_SEAM_AZIMUTH
 from lsn.data.visibility import (HIDDEN_MARGIN_PX, HIDDEN_MARGIN_REL, HIDDEN_RADIUS,
                                  remove_hidden_points)
 from lsn.errors import InputError, InputTypeError, warn_input
@@ -550,9 +550,44 @@ def _rings_from_elevation(elevation: Tensor, lines: int, iterations: int = 30) -
     return label
 
 
+MAX_BEAM_MISFIT = 0.5
+"""Degrees: the most the found beams' median elevations may spread about the sensor's table
+(after one common offset) for :func:`scan_lines` to place them (KITTI's cropped scans:
+0.15-0.28)."""
+
+
+def _beam_table(beam_elevations: Sequence[float] | None | str, lines: int) -> np.ndarray | None:
+    """The sensor's beam elevations (degrees, top to bottom) for ``lines`` beams, or None."""
+    if isinstance(beam_elevations, str):  # "kitti": the HDL-64E's, for 64 beams only
+        return np.asarray(HDL64_BEAM_ELEVATIONS) if lines == KITTI_LINES else None
+    if beam_elevations is None:
+        return None
+    table = np.asarray(beam_elevations, np.float64)
+    if table.shape != (lines,) or not np.all(np.diff(table) < 0):
+        raise InputError(f"beam_elevations: expected {lines} elevations in degrees from the "
+                         f"highest beam down, got {table.tolist()}")
+    return table
+
+
+def _first_beam(centres: np.ndarray, table: np.ndarray) -> int:
+    """The sensor beam of the highest of ``centres`` (found beams' median elevations, degrees,
+    top to bottom, fewer than the table's): the consecutive run of the table they fit best,
+    up to one common offset (a cropped view changes every beam's median a little alike)."""
+    runs = range(len(table) - len(centres) + 1)
+    misfit = [np.std(centres - table[s:s + len(centres)]) for s in runs]
+    best = int(np.argmin(misfit))
+    if misfit[best] > MAX_BEAM_MISFIT:
+        raise InputError(f"points: found {len(centres)} beams, fewer than the sensor's "
+                         f"{len(table)}, and no run of its beam_elevations fits them (rms "
+                         f"{misfit[best]:.2f} deg, more than {MAX_BEAM_MISFIT} deg): not a scan "
+                         "cropped to a view; pass the number of beams it has as lines")
+    return best
+
+
 @_accepts_numpy("points")
 def scan_lines(points: Tensor, lines: int = KITTI_LINES, *, seam: float = KITTI_SEAM_AZIMUTH,
-               method: Literal["auto", "scan", "elevation"] = "auto") -> Tensor:
+               method: Literal["auto", "scan", "elevation"] = "auto",
+               beam_elevations: Sequence[float] | None | str = "kitti") -> Tensor:
     """The beam (scan line) of every point, 0 = the highest beam, ``lines - 1`` the lowest.
 
     Beams are told apart and ordered by their elevation angle. Between neighbouring beams
@@ -569,6 +604,14 @@ def scan_lines(points: Tensor, lines: int = KITTI_LINES, *, seam: float = KITTI_
         seam: azimuth (degrees, ``atan2(y, x)``) where the sensor's revolutions are cut.
         method: ``"scan"`` (firing order), ``"elevation"`` (clustering), or ``"auto"``:
             ``"scan"`` when the points turn about ``lines`` times, else ``"elevation"``.
+        beam_elevations: the sensor's ``lines`` beam elevations, degrees, highest first, to
+            place the beams of a scan cropped to a view that lacks some (a scan cropped to the
+            cameras' view has no azimuth wrap, but its beams still follow one another in
+            firing order, and KITTI's crop keeps the top 48): the found beams take the
+            consecutive run of the table their median elevations fit best up to one offset.
+            ``"kitti"`` (the default): the HDL-64E's
+            (:data:`~lsn.data.kitti_constants.HDL64_BEAM_ELEVATIONS`) when ``lines`` is 64;
+            None: fewer beams than ``lines`` is an error.
 
     Returns:
         (N,) int64 beam indices.
@@ -589,12 +632,19 @@ def scan_lines(points: Tensor, lines: int = KITTI_LINES, *, seam: float = KITTI_
     present = torch.bincount(ring) > 0
     ring = (torch.cumsum(present.long(), 0) - 1)[ring]  # drop empty rings
     count = int(present.sum())
-    if count < lines:
+    table = _beam_table(beam_elevations, lines)
+    if count < lines and table is None:
         raise InputError(f"points: found {count} beams, fewer than lines={lines}; pass the "
-                         "sensor's number of beams")
+                         "sensor's number of beams, or its beam_elevations")
     median = _group_median(elevation, ring, count)
     groups = [[int(r)] for r in torch.argsort(median, descending=True)]  # top to bottom
     centres = [float(median[g[0]]) for g in groups]
+    if count < lines:  # a scan cropped to a view: its beams placed among the sensor's
+        first = _first_beam(np.asarray(centres), table)
+        beam_of_ring = torch.empty(count, dtype=torch.long, device=ring.device)
+        for beam, group in enumerate(groups):
+            beam_of_ring[group] = first + beam
+        return beam_of_ring[ring]
     while len(groups) > lines:  # merge the two neighbouring rings nearest in elevation
         i = int(np.argmin(np.asarray(centres[:-1]) - np.asarray(centres[1:])))
         groups[i] += groups.pop(i + 1)

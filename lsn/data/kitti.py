@@ -16,8 +16,9 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
+import numpy as np
 import torch
 
 from lsn.data.calibration import (Calibration, read_kitti_object_calibration,
@@ -27,7 +28,7 @@ from lsn.data.geometry import (depth_to_disparity, forward_warp_disparity, lidar
 from lsn.data.kitti_constants import KITTI_BASELINE, KITTI_FOCAL_BY_WIDTH, KITTI_LINES
 from lsn.data.sample import Sample, StereoDataset, make_sample, no_frames_error
 from lsn.errors import InputError
-from lsn.io import read_depth_png, read_disparity_png, read_image, read_points
+from lsn.io import read_depth_png, read_disparity_png, read_image, read_points, read_raw_image
 from lsn.config.registries import DATASETS
 
 PathLike = str | os.PathLike
@@ -48,6 +49,8 @@ class PointFrame:
     calibration: Calibration | Path  # a Calibration, or a KITTI object calib file
     gt_left: Path | None = None
     gt_noc_left: Path | None = None
+    objects: Path | None = None  # KITTI 2015's obj_map: 0 = background, k = the k-th car
+    drive: str | None = None     # the raw drive it was recorded in
 
 
 @dataclass(frozen=True)
@@ -521,6 +524,105 @@ class Kitti141(_PointDataset):
         if not self.frames:
             raise InputError("pairs: expected at least one (raw frame, KITTI 2015 id) pair, got "
                              "none")
+
+
+def read_mapping(path: PathLike) -> list[tuple[str, str, str, str]]:
+    """``(name, date, drive, frame)`` per line of a ``mapping.txt`` (``000018_10 2011_09_26
+    2011_09_26_drive_0013_sync 0000000010``): each KITTI 2015 frame's raw drive and frame."""
+    rows = []
+    for number, line in enumerate(Path(path).read_text().splitlines(), 1):
+        fields = line.split()
+        if not fields or line.lstrip().startswith("#"):
+            continue
+        if len(fields) != 4 or not fields[2].startswith(fields[1]):
+            raise InputError(f"{str(path)!r} line {number}: expected 'NNNNNN_10 <date> "
+                             f"<date>_drive_NNNN_sync <frame>', got {line.strip()!r}")
+        rows.append((fields[0], fields[1], fields[2], fields[3]))
+    return rows
+
+
+@DATASETS.register_as("kitti2015_scans")
+class Kitti2015Scans(_PointDataset):
+    """KITTI 2015 frames with the raw Velodyne scan of the same instant (the KITTI 141 set).
+
+    Layout (``shared/data/kitti2015_scans``: KITTI 2015's own layout plus the scans)::
+
+        root/training/image_2/000018_10.png, image_3/000018_10.png
+        root/training/disp_occ_0/000018_10.png  -> gt_left (all pixels with ground truth)
+        root/training/disp_noc_0/000018_10.png  -> gt_noc_left (optional)
+        root/training/obj_map/000018_10.png     -> :meth:`objects` (optional)
+        root/training/velodyne/000018_10.bin    the scan, float32 x, y, z, reflectance
+        root/calib/2011_09_26/calib_cam_to_cam.txt, calib_velo_to_cam.txt
+        root/mapping.txt                         name, date, raw drive, raw frame per line
+
+    A scan may be cropped to the cameras' view (beams are then told apart as
+    :func:`lsn.data.geometry.scan_lines` says). Each frame is projected with its day's raw
+    calibration.
+
+    Args:
+        root: the folder holding ``training``, ``calib`` and ``mapping.txt``.
+        ids: KITTI 2015 frames to use (``18`` or ``"000018"``); all by default.
+        drives: raw drives to use (``"2011_09_26_drive_0013"``, ``_sync`` optional); all by
+            default.
+        cameras, lines, horizontal_step, transform: as for :class:`KittiRaw`.
+
+    Names are the KITTI 2015 names (``000018_10``); :attr:`PointFrame.drive` the raw drive.
+    """
+
+    def __init__(self, root: PathLike, *, ids: Iterable[int | str] | None = None,
+                 drives: Sequence[str] | None = None, cameras: Sequence[int] = (2, 3),
+                 lines: int = KITTI_LINES, horizontal_step: int = 1,
+                 transform: Transform | None = None):
+        super().__init__(cameras=cameras, lines=lines, horizontal_step=horizontal_step,
+                         transform=transform)
+        root = Path(root)
+        mapping = root / "mapping.txt"
+        if not mapping.is_file():
+            raise no_frames_error("Kitti2015Scans", root, "mapping.txt, training/image_2, "
+                                  "image_3, velodyne, disp_occ_0 and calib/<date>/")
+        wanted = None if ids is None else {_stereo_id(i) for i in _as_list(ids, "ids")}
+        calibrations: dict[str, Calibration] = {}
+        base = root / "training"
+        for name, date, drive, _ in read_mapping(mapping):
+            if wanted is not None and name.split("_")[0] not in wanted:
+                continue
+            if drives is not None and not _drive_matches(drive, _as_list(drives, "drives")):
+                continue
+            if date not in calibrations:
+                calibrations[date] = read_kitti_raw_calibration(root / "calib" / date,
+                                                                cameras=self.cameras)
+            files = {"left": base / "image_2" / f"{name}.png",
+                     "right": base / "image_3" / f"{name}.png",
+                     "velodyne": base / "velodyne" / f"{name}.bin"}
+            missing = [str(p) for p in files.values() if not p.is_file()]
+            if missing:
+                raise FileNotFoundError(f"Kitti2015Scans: frame {name} of {str(mapping)!r} "
+                                        f"needs files that do not exist: {missing}")
+            self.frames.append(PointFrame(
+                name, files["left"], files["right"], files["velodyne"], calibrations[date],
+                gt_left=_optional(base / "disp_occ_0" / f"{name}.png"),
+                gt_noc_left=_optional(base / "disp_noc_0" / f"{name}.png"),
+                objects=_optional(base / "obj_map" / f"{name}.png"), drive=drive))
+        if not self.frames:
+            raise no_frames_error("Kitti2015Scans", root, "frames of mapping.txt"
+                                  + (f" with ids {sorted(wanted)}" if wanted else "")
+                                  + (f" of drives {list(drives)}" if drives else ""))
+
+    def objects(self, index: int) -> np.ndarray | None:
+        """(H, W) int32 KITTI object map of frame ``index`` (0 = background, k = the k-th
+        car), or None without one."""
+        path = self.frames[index].objects
+        return None if path is None else read_raw_image(path).astype(np.int32)
+
+
+def _as_list(value: Any, name: str) -> list:
+    """A list of ``value``: one id or name alone becomes a one-item list."""
+    if isinstance(value, (str, int)):
+        return [value]
+    try:
+        return list(value)
+    except TypeError:
+        raise InputError(f"{name}: expected a list of ids or names, got {value!r}") from None
 
 
 # -- KITTI depth completion -----------------------------------------------------------------------

@@ -33,6 +33,15 @@ frames with a real scan. Two kinds of scene, read from the shared sample data
   the input thinned to the beams a 32- or 16-beam scan keeps
   (:func:`lsn.data.geometry.kept_beams`), judged on the same held-out beams.
 
+- The KITTI 2015 frames with their real raw scans (``kitti2015_scans``, the paper's KITTI 141
+  set in part): the real scan is the input Lidar, as a user gives it (the points and the
+  day's calibration, :attr:`ValidationScene.points`), judged on KITTI's ground truth
+  (``disp_occ_0``, all pixels), named ``kitti2015_scans/<frame>@scan`` and, thinned to the
+  beams a 32- or 16-beam scan keeps, ``@scan32``, ``@scan16``. Frames of one drive are
+  near-copies: the split is **by drive** (:data:`SCAN_DRIVES`; :attr:`ValidationScene.group`
+  is the drive), 0017 in the report split with KITTI 2015's frame 000046 (it is one of that
+  drive's frames).
+
 Scenes come at their native size. The Middlebury scenes use the nominal camera of
 :mod:`lsn.data.middlebury_classic` (2001 and 2003 have no calibration; with 2005/2006's
 published one the scenes are 1-2 m away, and the simulated Lidar's metric errors make almost
@@ -55,21 +64,45 @@ import torch
 
 from lsn.data.calibration import Calibration, read_kitti_raw_calibration
 from lsn.data.eth3d import ETH3D
-from lsn.data.geometry import kept_beams, lidar_to_disparity, scan_lines
-from lsn.data.kitti import Kitti2012, Kitti2015, KittiObject
+from lsn.data.geometry import kept_beams, lidar_to_disparity, reduce_lines, scan_lines
+from lsn.data.kitti import Kitti2012, Kitti2015, Kitti2015Scans, KittiObject
 from lsn.data.kitti_constants import KITTI_LINES
 from lsn.data.middlebury_classic import MiddleburyClassic
 from lsn.data.noise import simulate_lidar_map
 from lsn.data.sample import SAMPLE_DATA_ENV, StereoDataset, sample_data_dir
 from lsn.errors import InputError, size_text
-from lsn.io import read_image, read_points, to_uint8
+from lsn.io import read_disparity_png, read_image, read_points, to_uint8
+
+SCAN_DRIVES = {
+    "2011_09_26_drive_0013": ("000018_10", "000019_10", "000020_10", "000021_10"),
+    "2011_09_26_drive_0014": tuple(f"{i:06d}_10" for i in range(22, 34)),
+    "2011_09_26_drive_0017": ("000043_10", "000044_10", "000045_10", "000046_10"),
+    "2011_09_26_drive_0018": tuple(f"{i:06d}_10" for i in range(47, 54)),
+    "2011_09_26_drive_0019": ("000054_10", "000055_10", "000056_10"),
+    "2011_09_26_drive_0028": tuple(f"{i:06d}_10" for i in range(62, 70)),
+    "2011_09_26_drive_0046": ("000085_10", "000086_10"),
+}
+"""The frames of ``kitti2015_scans`` by raw drive (its ``mapping.txt``)."""
+
+TUNE_DRIVES = ("2011_09_26_drive_0013", "2011_09_26_drive_0014", "2011_09_26_drive_0019",
+               "2011_09_26_drive_0046")
+"""The drives of ``kitti2015_scans`` in the tune split: 21 frames."""
+
+REPORT_DRIVES = ("2011_09_26_drive_0017", "2011_09_26_drive_0018", "2011_09_26_drive_0028")
+"""The drives of ``kitti2015_scans`` in the report split: 19 frames (0017 holds KITTI 2015's
+frame 000046, already a report scene)."""
+
+
+def _scan_frames(drives: Sequence[str]) -> tuple[str, ...]:
+    return tuple(f"kitti2015_scans/{frame}" for drive in drives for frame in SCAN_DRIVES[drive])
+
 
 TUNE_SCENES = (
     "middlebury2001/venus", "middlebury2003/cones", "middlebury2003/teddy",
     "middlebury2005_2006/Aloe", "middlebury2005_2006/Baby1", "middlebury2005_2006/Bowling1",
     "middlebury2005_2006/Cloth1", "eth3d/terrace_2s", "kitti2012/000070_10",
     "kitti_object/000000",
-)
+) + _scan_frames(TUNE_DRIVES)
 """The tune split: everything lsn chooses is chosen on these (``<folder of the sample
 data>/<scene>``; ``kitti_object/<frame>`` is a real scan with beams held out)."""
 
@@ -81,7 +114,7 @@ REPORT_SCENES = (
     "middlebury2005_2006_third/Dolls", "middlebury2005_2006_third/Laundry",
     "middlebury2005_2006_third/Moebius", "middlebury2005_2006_third/Reindeer",
     "kitti2015/000046_10", "kitti_object/000001",
-)
+) + _scan_frames(REPORT_DRIVES)
 """The report split: the figures lsn quotes, run after choosing (never chosen on)."""
 
 SPLITS = {"tune": TUNE_SCENES, "report": REPORT_SCENES,
@@ -91,15 +124,20 @@ SPLITS = {"tune": TUNE_SCENES, "report": REPORT_SCENES,
 SEEN_BEFORE_THE_SPLIT = ("kitti2015/000046_10", "kitti_object/000001")
 """Report scenes that choices made before the split (2026-12-22) saw."""
 
-GROUND_TRUTH_SCENES = tuple(s for s in SPLITS["all"] if not s.startswith("kitti_object/"))
-"""Every scene with ground truth, both splits."""
+SCAN_SCENES = tuple(s for s in SPLITS["all"] if s.startswith("kitti2015_scans/"))
+"""The KITTI 2015 frames with their real scans, both splits."""
+
+GROUND_TRUTH_SCENES = tuple(s for s in SPLITS["all"] if not s.startswith("kitti_object/")
+                            and s not in SCAN_SCENES)
+"""Every scene with ground truth and a simulated Lidar, both splits."""
 
 HOLDOUT_FRAMES = tuple(s.partition("/")[2] for s in SPLITS["all"]
                        if s.startswith("kitti_object/"))
 """The KITTI object frames (``kitti_object/training``) whose real scans are split by beam."""
 
 REAL_LINES = (64, 32, 16)
-"""The input beams of the real-scan scenes: all, or thinned to 32 or 16 (``@holdout32``)."""
+"""The input beams of the real-scan scenes: all, or thinned to 32 or 16 (``@holdout32``,
+``@scan32``)."""
 
 NOISE = "scanner"
 """The noise preset of the simulated Lidar (:data:`lsn.data.noise.NOISE_PRESETS`)."""
@@ -139,6 +177,12 @@ class ValidationScene:
             ``disp_occ`` alone, the held-out beams).
         split: ``"tune"`` or ``"report"``.
         seed: the ``seed`` the Lidar was simulated with; None for a real scan.
+        points: (N, 4) float32 the input scan (Velodyne frame, m) where there is one as a
+            user gives it (``kitti2015_scans``; ``lidar_left`` is its projection), else None.
+        calibration: the rig's calibration that projects ``points`` (else None).
+        objects: (H, W) int32 KITTI's object map (0 = background, k = the k-th car), where
+            the data has one, else None.
+        drive: the raw drive a ``kitti2015_scans`` frame was recorded in, else None.
     """
 
     name: str
@@ -154,11 +198,29 @@ class ValidationScene:
     gt_noc: np.ndarray | None = field(default=None, repr=False)
     split: str = "tune"
     seed: int | None = None
+    points: np.ndarray | None = field(default=None, repr=False)
+    calibration: Calibration | None = field(default=None, repr=False)
+    objects: np.ndarray | None = field(default=None, repr=False)
+    drive: str | None = None
 
     @property
     def scene(self) -> str:
         """The scene without its Lidar: ``"middlebury2003/cones"``."""
         return self.name.partition("@")[0]
+
+    @property
+    def group(self) -> str:
+        """What a leave-one-out holds out together: the drive of a driving frame with a real
+        scan (``"kitti2015_scans/2011_09_26_drive_0013"``: its frames are near-copies), else
+        the scene."""
+        return f"kitti2015_scans/{self.drive}" if self.drive is not None else self.scene
+
+    def lidar_input(self) -> dict[str, Any]:
+        """The Lidar as :func:`lsn.fuse` takes it: ``{"lidar_left": points, "calibration":
+        calibration}`` where the scene has a scan, else ``{"lidar_left": map}``."""
+        if self.points is not None:
+            return {"lidar_left": self.points, "calibration": self.calibration}
+        return {"lidar_left": self.lidar_left}
 
 
 def _split_scenes(split: str) -> tuple[str, ...]:
@@ -188,10 +250,11 @@ def scene_names(*, split: str = "tune", lines: Sequence[int] = (64, 16),
         real_lines: input beams of the real-scan scenes (64 = ``@holdout``).
     """
     scenes = _split_scenes(split)
-    real = [f"@holdout{'' if n == KITTI_LINES else n}" for n in real_lines]
-    return ([f"{scene}@{n}" for scene in scenes if not scene.startswith("kitti_object/")
-             for n in lines]
-            + [f"{scene}{suffix}" for scene in scenes if scene.startswith("kitti_object/")
+    real = [f"{'' if n == KITTI_LINES else n}" for n in real_lines]
+    return ([f"{scene}@{n}" for scene in scenes if scene in GROUND_TRUTH_SCENES for n in lines]
+            + [f"{scene}@holdout{suffix}" for scene in scenes
+               if scene.startswith("kitti_object/") for suffix in real]
+            + [f"{scene}@scan{suffix}" for scene in scenes if scene in SCAN_SCENES
                for suffix in real])
 
 
@@ -260,6 +323,10 @@ def validation_scenes(root: str | Path | None = None, *, split: str = "tune",
         collection, _, scene = base.partition("/")
         if collection == "kitti_object":
             scenes += [s for s in _holdout_scenes(root, scene, int(holdout_every), real_lines)
+                       if s.name in chosen]
+            continue
+        if collection == "kitti2015_scans":
+            scenes += [s for s in scan_scenes(root / collection, scene, real_lines)
                        if s.name in chosen]
             continue
         data = _DATASETS[collection](root / collection, scene)
@@ -353,6 +420,33 @@ def holdout_scenes(data: Any, index: int, every: int = 5,
         suffix = "" if n == KITTI_LINES else str(n)
         scenes.append(_scene(f"{name}@holdout{suffix}", left, right, lidar, gt,
                              calibration, n, None, None, None, split))
+    return scenes
+
+
+def scan_scenes(folder: str | Path, frame: str, real_lines: Sequence[int] = REAL_LINES
+                ) -> list[ValidationScene]:
+    """A ``kitti2015_scans`` frame (:class:`~lsn.data.kitti.Kitti2015Scans` under ``folder``)
+    with its real scan as the input, at each of ``real_lines`` beams (``@scan``, ``@scan32``,
+    ...: the beams :func:`lsn.data.geometry.reduce_lines` keeps), judged on ``disp_occ_0``.
+    Scenes of neither split have ``split="train"``."""
+    data = Kitti2015Scans(folder, ids=[frame.split("_")[0]])
+    files, calibration = data.frames[0], data.calibration(0)
+    base = f"kitti2015_scans/{files.name}"
+    split = split_of(base) if base in SPLITS["all"] else "train"
+    left, right = to_uint8(read_image(files.left)), to_uint8(read_image(files.right))
+    height, width = left.shape[:2]
+    gt = read_disparity_png(files.gt_left)
+    gt_noc = None if files.gt_noc_left is None else read_disparity_png(files.gt_noc_left)
+    scan = torch.from_numpy(read_points(files.velodyne))
+    scenes = []
+    for n in real_lines:
+        points = scan if n == KITTI_LINES else reduce_lines(scan, n)
+        lidar = lidar_to_disparity(points, calibration, height, width)[0].numpy()
+        scene = _scene(f"{base}@scan{'' if n == KITTI_LINES else n}", left, right, lidar, gt,
+                       calibration, n, None, gt_noc, None, split)
+        scene.points, scene.calibration = points.numpy(), calibration
+        scene.objects, scene.drive = data.objects(0), files.drive.removesuffix("_sync")
+        scenes.append(scene)
     return scenes
 
 

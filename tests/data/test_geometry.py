@@ -268,6 +268,43 @@ def test_scan_lines_clusters_unordered_points_by_elevation():
     torch.testing.assert_close(scan_lines(points[order], 64, method="elevation"), truth[order])
 
 
+def test_scan_lines_places_the_beams_of_a_cropped_scan_among_the_sensors():
+    """A scan cropped to a camera's view: no azimuth wrap, and its lowest beams gone."""
+    points, truth = synthetic_scan()
+    azimuth = torch.rad2deg(torch.atan2(points[:, 1], points[:, 0]))
+    keep = (azimuth.abs() < 45) & (truth < 48)
+    table = hdl64_elevations()
+    torch.testing.assert_close(scan_lines(points[keep], 64, beam_elevations=table), truth[keep])
+    top = keep & (truth >= 10)  # the top beams gone instead (a camera looking down)
+    torch.testing.assert_close(scan_lines(points[top], 64, beam_elevations=table), truth[top])
+    with pytest.raises(ValueError, match="found 48 beams, fewer than lines=64.*beam_elevations"):
+        scan_lines(points[keep], 64, beam_elevations=None)
+    with pytest.raises(ValueError, match="beam_elevations: expected 64 elevations"):
+        scan_lines(points[keep], 64, beam_elevations=table[::-1])
+
+
+@needs_shared_data("kitti_object")
+@pytest.mark.parametrize("frame", ["000000", "000001"])
+def test_scan_lines_of_a_real_scan_cropped_to_the_cameras_view(frame):
+    """KITTI 2015's scans (kitti2015_scans) come cropped to the points that project into
+    either image (8 px margin): the same crop of a full KITTI scan gives the full scan's beams."""
+    from lsn.data.kitti import KittiObject
+
+    data = KittiObject(DATA / "kitti_object")
+    index = data.names.index(frame)
+    calibration = data.calibration(index)
+    points = torch.from_numpy(read_points(data.frames[index].velodyne))
+    beams = scan_lines(points, 64)
+    seen = torch.zeros(len(points), dtype=torch.bool)
+    for view in ("left", "right"):
+        uv, z = project_points(points[:, :3], calibration.lidar_projection(view))
+        seen |= ((z > 0) & (uv[:, 0] >= -8) & (uv[:, 0] < 1250) & (uv[:, 1] >= -8)
+                 & (uv[:, 1] < 383))
+    cropped = scan_lines(points[seen], 64)
+    assert int(beams[seen].max()) == 47  # the lowest 16 beams hit the road below the image
+    assert (cropped == beams[seen]).float().mean() > 0.999
+
+
 @pytest.mark.parametrize("lines", [64, 32, 16, 8, 4, 2, 1, 0])
 def test_reduce_lines_keeps_the_requested_beams(lines):
     points, truth = synthetic_scan()
@@ -294,6 +331,9 @@ def test_reduce_lines_rejects_bad_arguments():
     with pytest.raises(ValueError, match="horizontal_step: expected a positive integer"):
         reduce_lines(points, 8, horizontal_step=0)
     with pytest.raises(ValueError, match="found 16 beams, fewer than lines=64"):
+        scan_lines(reduce_lines(points, 16), 64, method="scan", beam_elevations=None)
+    # every 4th beam is no consecutive run of the sensor's: not placed, refused
+    with pytest.raises(ValueError, match="found 16 beams.*no run of its beam_elevations fits"):
         scan_lines(reduce_lines(points, 16), 64, method="scan")
 
 

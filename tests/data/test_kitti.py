@@ -8,8 +8,8 @@ import torch
 
 from lsn.data.calibration import Calibration, read_kitti_raw_calibration
 from lsn.data.geometry import depth_to_disparity, forward_warp_disparity, lidar_disparity_maps
-from lsn.data.kitti import (Kitti141, Kitti2015, KittiDepthCompletion, KittiObject, KittiOdometry,
-                            KittiRaw, parse_raw_frame, read_pairs)
+from lsn.data.kitti import (Kitti141, Kitti2015, Kitti2015Scans, KittiDepthCompletion,
+                            KittiObject, KittiOdometry, KittiRaw, parse_raw_frame, read_pairs)
 from lsn.io import (read_depth_png, read_disparity_png, write_depth_png, write_disparity_png,
                     write_image, write_points)
 from shared_data import DATA, needs_shared_data
@@ -292,3 +292,35 @@ def test_real_kitti2015_ground_truth():
     assert "gt_noc_left" not in sample  # the sample frame ships disp_occ_0 only
     assert (sample["focal"], sample["baseline"]) == (721.5377, 0.54)  # no calibration file
     assert data.calibration(0) is None
+
+
+@needs_shared_data("kitti2015_scans")
+def test_real_kitti2015_frames_with_their_scans():
+    root = DATA / "kitti2015_scans"
+    data = Kitti2015Scans(root)
+    assert len(data) == 40 and len({f.drive for f in data.frames}) == 7
+    one = Kitti2015Scans(root, ids=46)  # one id alone, an int, is one frame
+    assert one.names == ["000046_10"] and one.frames[0].drive == "2011_09_26_drive_0017_sync"
+    assert one.names == Kitti2015Scans(root, ids="000046").names
+    assert len(Kitti2015Scans(root, drives="2011_09_26_drive_0013")) == 4
+    sample = one[0]
+    # the same frame as kitti2015/000046_10, now with its scan projected by the day's rig
+    other = Kitti2015(DATA / "kitti2015")[0]
+    torch.testing.assert_close(sample["left"], other["left"])
+    torch.testing.assert_close(sample["gt_left"], other["gt_left"])
+    lidar, gt = sample["lidar_left"], sample["gt_left"]
+    assert 15_000 < int((lidar > 0).sum()) < 20_000
+    both = (lidar > 0) & (gt > 0)
+    assert float((lidar[both] - gt[both]).abs().median()) < 0.3
+    objects = one.objects(0)
+    assert objects.shape == (375, 1242) and objects.dtype == np.int32 and objects.max() >= 1
+    thin = Kitti2015Scans(root, ids=[46], lines=16)[0]["lidar_left"]
+    assert 0.2 < int((thin > 0).sum()) / int((lidar > 0).sum()) < 0.3
+
+
+def test_kitti2015_scans_explain_their_layout(tmp_path):
+    with pytest.raises(FileNotFoundError, match="Kitti2015Scans: no frames found.*mapping.txt"):
+        Kitti2015Scans(tmp_path)
+    (tmp_path / "mapping.txt").write_text("000018_10 2011_09_26\n")
+    with pytest.raises(ValueError, match="line 1: expected 'NNNNNN_10 <date>"):
+        Kitti2015Scans(tmp_path)

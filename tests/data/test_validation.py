@@ -22,20 +22,74 @@ needs_data = needs_shared_data()
 
 @pytest.fixture(scope="module")
 def scenes():
-    return {scene.name: scene for scene in validation_scenes(split="all")}
+    """Every scene of both splits but the driving frames with their scans (a test of their
+    own, :func:`test_driving_frames_with_their_scans`)."""
+    names = [n for n in scene_names(split="all") if not n.startswith("kitti2015_scans/")]
+    return {scene.name: scene for scene in validation_scenes(split="all", names=names)}
+
+
+def test_driving_frames_are_split_by_drive():
+    drives = validation.SCAN_DRIVES
+    assert not set(validation.TUNE_DRIVES) & set(validation.REPORT_DRIVES)
+    assert sorted(validation.TUNE_DRIVES + validation.REPORT_DRIVES) == sorted(drives)
+    tune = [s for s in TUNE_SCENES if s.startswith("kitti2015_scans/")]
+    report = [s for s in REPORT_SCENES if s.startswith("kitti2015_scans/")]
+    assert (len(tune), len(report)) == (21, 19)  # about half each
+    # KITTI 2015's frame 000046 is drive 0017's: the drive goes where the frame already is
+    assert "kitti2015_scans/000046_10" in report and "kitti2015/000046_10" in REPORT_SCENES
+    assert split_of("kitti2015_scans/000018_10@scan16") == "tune"
+
+
+@needs_shared_data("kitti2015_scans")
+def test_the_drives_are_the_datas_own():
+    from lsn.data.kitti import read_mapping
+
+    rows = read_mapping(DATA / "kitti2015_scans" / "mapping.txt")
+    by_drive: dict[str, list[str]] = {}
+    for name, _, drive, _ in rows:
+        by_drive.setdefault(drive.removesuffix("_sync"), []).append(name)
+    assert by_drive == {d: list(f) for d, f in validation.SCAN_DRIVES.items()}
+
+
+@needs_shared_data("kitti2015_scans")
+def test_driving_frames_with_their_scans():
+    found = validation_scenes(names=["kitti2015_scans/000018_10"])
+    assert [s.name for s in found] == [f"kitti2015_scans/000018_10@scan{n}" for n in
+                                       ("", "32", "16")]
+    full, half, quarter = found
+    assert all(s.group == "kitti2015_scans/2011_09_26_drive_0013" for s in found)
+    assert full.points.shape == (18843, 4) and full.split == "tune" and full.seed is None
+    # thinned by beam: about a half and a quarter of the points, each a subset of the scan
+    assert 0.45 < len(half.points) / len(full.points) < 0.55
+    assert 0.2 < len(quarter.points) / len(full.points) < 0.3
+    rows = {tuple(p) for p in full.points.tolist()}
+    assert all(tuple(p) in rows for p in quarter.points[::97].tolist())
+    # the map is the scan projected with the day's calibration (what lsn.fuse does with it)
+    from lsn.data.geometry import lidar_to_disparity
+
+    again = lidar_to_disparity(full.points, full.calibration, *full.gt.shape)[0]
+    np.testing.assert_array_equal(again, full.lidar_left)
+    assert full.lidar_input()["calibration"] is full.calibration
+    known = (full.lidar_left > 0) & (full.gt > 0)
+    error = np.abs(full.lidar_left[known] - full.gt[known])
+    assert np.median(error) < 0.3 and (error < 3).mean() > 0.9  # the README's check
+    assert full.objects.shape == full.gt.shape and set(np.unique(full.objects)) == {0, 1}
+    report = validation_scenes(split="report", names=["kitti2015_scans/000046_10@scan"])[0]
+    assert report.split == "report" and report.group.endswith("drive_0017")
 
 
 def test_the_splits_share_no_scene_and_each_has_every_kind():
     assert not set(TUNE_SCENES) & set(REPORT_SCENES)
-    assert len(set(TUNE_SCENES + REPORT_SCENES)) == len(TUNE_SCENES) + len(REPORT_SCENES) == 25
-    assert len(GROUND_TRUTH_SCENES) == 23
+    assert len(set(TUNE_SCENES + REPORT_SCENES)) == len(TUNE_SCENES) + len(REPORT_SCENES) == 65
+    assert len(GROUND_TRUTH_SCENES) == 23 and len(validation.SCAN_SCENES) == 40
     for split in (TUNE_SCENES, REPORT_SCENES):
         kinds = [s.partition("/")[0] for s in split]
         assert kinds.count("kitti_object") == 1  # one of the two real scans each
         assert any(k in ("kitti2012", "kitti2015") for k in kinds)  # driving
         assert any(k.startswith("middlebury") for k in kinds)  # indoor
     new = [s for s in REPORT_SCENES if s not in validation.SEEN_BEFORE_THE_SPLIT]
-    assert len(new) == 13 and all(s.startswith("middlebury") for s in new)
+    assert len(new) == 13 + 19
+    assert all(s.startswith(("middlebury", "kitti2015_scans/")) for s in new)
     tune, report = scene_names(), scene_names(split="report")
     assert not {n.partition("@")[0] for n in tune} & {n.partition("@")[0] for n in report}
     assert sorted(scene_names(split="all")) == sorted(tune + report)
@@ -66,7 +120,7 @@ def test_choosing_code_reads_only_the_tune_split():
 
 @needs_data
 def test_both_splits_at_native_size(scenes):
-    assert list(scenes) == scene_names(split="all") and len(scenes) == 23 * 2 + 2 * 3
+    assert len(scenes) == 23 * 2 + 2 * 3
     assert sum(name.endswith("@holdout") for name in scenes) == 2
     for scene in scenes.values():
         height, width = scene.gt.shape
@@ -162,9 +216,12 @@ def test_reproducible_seeds_per_scene(scenes):
 
 def test_scene_names_and_seeds_are_stable():
     assert scene_names(lines=(8,))[:2] == ["middlebury2001/venus@8", "middlebury2003/cones@8"]
-    assert scene_names()[-3:] == ["kitti_object/000000@holdout", "kitti_object/000000@holdout32",
-                                  "kitti_object/000000@holdout16"]
-    assert scene_names(split="report", real_lines=(64,))[-1] == "kitti_object/000001@holdout"
+    names = scene_names()
+    assert names[names.index("kitti_object/000000@holdout"):][:4] == [
+        "kitti_object/000000@holdout", "kitti_object/000000@holdout32",
+        "kitti_object/000000@holdout16", "kitti2015_scans/000018_10@scan"]
+    assert names[-1] == "kitti2015_scans/000086_10@scan16"
+    assert scene_names(split="report", real_lines=(64,))[-1] == "kitti2015_scans/000069_10@scan"
     # CRC-32 of the name, not Python's per-process hash(): the same numbers in every run.
     assert scene_seed(0, "middlebury2001/venus@64").entropy == [0, 3794897975]
     assert lidar_noise_spec(validation.NOISE).outliers.fraction == 0.03
