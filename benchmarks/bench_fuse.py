@@ -54,7 +54,7 @@ from bench_classical import kitti_frame, median_seconds, opencv_sgbm, peak_mb  #
 from lsn.classical.base import match
 from lsn.merging.learned import rule_confidence
 from lsn.pipeline.confidence import blend, network_confidence
-from lsn.pipeline.confidence_merge import ConfidenceMerge
+from lsn.merging.confidence_merge import ConfidenceMerge
 from lsn.factory import create_model
 from lsn.pipeline.fusion import ADAPT_STEPS, CLASSICAL_MATCHER, MODEL, _inputs, checked_lidar
 from lsn.pipeline.inference import predict, working_range

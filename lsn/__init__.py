@@ -21,6 +21,7 @@ from lsn.config.registries import (CLASSICAL, COMPLETION, ENCODERS, FILTERS, LOS
 from lsn import encoders, matching, losses, filters  # noqa: E402,F401
 from lsn import classical  # noqa: E402,F401  (OpenCV is imported on first use)
 from lsn import completion  # noqa: E402,F401  (the depth-completion baselines)
+from lsn import merging  # noqa: E402,F401  (lsn.fuse's merges: "confidence", "learned")
 
 from lsn.config.modelspec import ModelSpec  # noqa: E402
 from lsn.config.presets import FILTER_PRESETS, LOSS_PRESETS, MODEL_PRESETS  # noqa: E402
@@ -30,7 +31,6 @@ from lsn.checkpoint import CheckpointError  # noqa: E402
 from lsn.factory import create_model, list_models  # noqa: E402
 from lsn.pipeline.inference import PredictResult, predict  # noqa: E402
 from lsn.pipeline.fusion import FuseResult, fuse  # noqa: E402
-from lsn import merging  # noqa: E402,F401  (the learned merge: registers "learned")
 from lsn.rig import Rig, read_rig  # noqa: E402  (your own rig: OpenCV, Kalibr, ROS)
 from lsn.alignment import check_calibration  # noqa: E402  (does the Lidar agree?)
 

@@ -26,7 +26,7 @@ Fixed at export, so chosen there:
 
 What of :func:`lsn.fuse` is not in the file, and why:
 
-- SGBM (:mod:`lsn.classical`) and the merge with it (:mod:`lsn.pipeline.confidence_merge`): SGBM is
+- SGBM (:mod:`lsn.classical`) and the merge with it (:mod:`lsn.merging.confidence_merge`): SGBM is
   OpenCV's, not torch. Without a Lidar, ``lsn.fuse`` also feeds SGBM's disparities to the
   network as its hints: compute them outside and pass them as ``lidar_left``/``lidar_right``;
 - the data-dependent choice of the range (above), and the resizing of ``scale`` /

@@ -441,7 +441,7 @@ def test_merge_takes_numpy_maps(name):
     """A merge takes NumPy maps (the network's disparity, a classical result, the uint8 pair,
     c_net, the Lidar) and returns float32 disparities, each pixel from one of its candidates."""
     from lsn.classical.base import ClassicalDisparity
-    from lsn.pipeline.confidence_merge import FILL
+    from lsn.merging.base import FILL
 
     merge = build("merges", name)
     left, right = classical_pair(np.uint8)

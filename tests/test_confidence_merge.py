@@ -1,4 +1,4 @@
-"""The confidence-aware merge (lsn.pipeline.confidence_merge)."""
+"""The confidence-aware merge (lsn.merging.confidence_merge)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from lsn.classical.base import ClassicalDisparity
-from lsn.pipeline.confidence_merge import CLASSICAL, FILL, NETWORK, confidence_merge, matching_cost
+from lsn.merging.base import CLASSICAL, FILL, NETWORK, matching_cost
+from lsn.merging.confidence_merge import confidence_merge
 
 from pairs import shifted_pair
 
@@ -77,7 +78,7 @@ def test_without_a_lidar_the_holes_take_the_background_fill():
 def test_an_unsure_network_gives_its_holes_to_the_background_fill():
     """With a Lidar (no fill_holes) the network stands in SGBM's holes where it is sure of
     itself (c_net >= MIN_NETWORK_CONFIDENCE) and the background fill does where it is not."""
-    from lsn.pipeline.confidence_merge import MIN_NETWORK_CONFIDENCE
+    from lsn.merging.confidence_merge import MIN_NETWORK_CONFIDENCE
 
     net = np.array([[7.0, 7.0, 7.0, 7.0, 7.0]], np.float32)
     sg = classical([[3, 0, 0, 9, 0]])  # background fill: min of the two sides
@@ -95,7 +96,7 @@ def test_an_unsure_network_gives_its_holes_to_the_background_fill():
 def test_where_the_network_is_unsure_a_valid_classical_pixel_wins_even_at_a_higher_cost():
     """The images prefer the network's 6 px (the truth) to SGBM's 9 px everywhere; where the
     network's own confidence is below MIN_NETWORK_CONFIDENCE, SGBM's value is taken anyway."""
-    from lsn.pipeline.confidence_merge import MIN_NETWORK_CONFIDENCE
+    from lsn.merging.confidence_merge import MIN_NETWORK_CONFIDENCE
 
     left, right, truth = shifted_pair(6, height=40, width=80)
     net = np.full(truth.shape, 6.0, np.float32)

@@ -8,14 +8,15 @@ import numpy as np
 import pytest
 
 import lsn
-from lsn.pipeline.confidence_merge import ConfidenceMerge, confidence_merge
+from lsn.merging.confidence_merge import ConfidenceMerge, confidence_merge
+from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from test_fusion import KW, pair  # noqa: F401  (the fixture)
 
 PLUGIN = '''
 from typing import Literal
 
 from lsn import Spec
-from lsn.pipeline.confidence_merge import Merged
+from lsn.merging.base import Merged
 
 
 class NetworkOnlySpec(Spec):
@@ -81,6 +82,39 @@ def test_a_merge_object_is_called_with_both_estimates(pair):
     assert seen["confidence"].shape == lidar.shape
     # the Lidar that guided the matcher: the raw one less the points stereo contradicts
     assert seen["lidar"].shape == lidar.shape and set(np.unique(seen["lidar"])) <= {0.0, 4.0}
+
+
+def test_only_a_merge_that_takes_score_is_asked_to_score(pair):
+    """lsn.fuse passes ``score=True`` to a merge whose ``takes_score`` is True (the rule) with
+    ``return_details=True`` only; a merge without the keyword is called as before and, giving
+    no confidence, gets the pipeline's blend of c_net and the kept Lidar's and the matcher's
+    agreement."""
+    left, right, lidar = pair
+    default = lsn.fuse(left, right, lidar, return_details=True, **KW)
+
+    def plain(network, classical, left, right, *, fill_holes, network_confidence, lidar):
+        return ConfidenceMerge()(network, classical, left, right, fill_holes=fill_holes,
+                                 network_confidence=network_confidence, lidar=lidar)
+
+    result = lsn.fuse(left, right, lidar, merge=plain, return_details=True, **KW)
+    np.testing.assert_array_equal(result.disparity, default.disparity)
+    np.testing.assert_array_equal(result.source, default.source)
+    kept = np.where(result.kept_left, result.lidar_left, 0.0)
+    sure = np.where(result.classical.valid, result.classical.disparity, 0.0)
+    want = blend(result.network_confidence, result.disparity, (kept, LIDAR_WEIGHT),
+                 (sure, CLASSICAL_WEIGHT))
+    np.testing.assert_allclose(result.confidence, want, atol=1e-6)
+    seen = []
+
+    class Watched(ConfidenceMerge):
+        def __call__(self, *args, **kwargs):
+            seen.append(kwargs.get("score"))
+            return super().__call__(*args, **kwargs)
+
+    scored = lsn.fuse(left, right, lidar, merge=Watched(), return_details=True, **KW)
+    np.testing.assert_array_equal(scored.confidence, default.confidence)
+    lsn.fuse(left, right, lidar, merge=Watched(), **KW)
+    assert seen == [True, None]
 
 
 def test_a_third_party_merge_through_its_entry_point(pair, tmp_path, monkeypatch):

@@ -7,8 +7,9 @@ and returns a :class:`ClassicalDisparity` of the left view; one whose ``takes_li
 True also takes ``lidar_left=`` (an (H, W) disparity map, px, 0 = no point) and is guided by
 it (:func:`match` calls either kind).
 
-Not a matcher, so not registered: :mod:`lsn.classical.ip_basic`, the classical depth completion
-from the Lidar alone (IP-Basic, Ku et al., CRV 2018), a "Lidar only" baseline.
+Not matchers, so not registered: :mod:`lsn.classical.ip_basic`, the classical depth completion
+from the Lidar alone (IP-Basic, Ku et al., CRV 2018), a "Lidar only" baseline, and
+:mod:`lsn.classical.fill`, the hole fills of a sparse map (the merges' background fill).
 """
 
 from lsn.classical.base import ClassicalDisparity, both_views, match

@@ -27,8 +27,12 @@ COMPLETION = Registry("depth completion network", "lsn.completion")
 MERGES = Registry("merge", "lsn.merges")
 """Merges of :func:`lsn.fuse`: the network's disparity and the classical matcher's -> one map.
 A merge is called ``merge(network, classical, left, right, *, fill_holes, network_confidence,
-lidar)`` (``lidar``: the Lidar that guided the matcher, or None) and returns a :class:`lsn.pipeline.confidence_merge.Merged` (see
-:class:`lsn.pipeline.confidence_merge.ConfidenceMerge`, the built-in rule)."""
+lidar)`` (``lidar``: the Lidar that guided the matcher, or None) and returns a
+:class:`lsn.merging.base.Merged` (see :class:`lsn.merging.confidence_merge.ConfidenceMerge`,
+the built-in rule). A merge whose ``takes_score`` is True (the rule's) also takes ``score=``:
+:func:`lsn.fuse` passes ``score=True`` with ``return_details=True``, asking for
+``Merged.confidence``; a merge without it is called as above, its ``confidence`` (None: the
+pipeline's blend) taken as it is."""
 
 ALL = {"encoders": ENCODERS, "matching": MATCHING, "losses": LOSSES, "filters": FILTERS,
        "classical": CLASSICAL, "datasets": DATASETS, "completion": COMPLETION, "merges": MERGES}

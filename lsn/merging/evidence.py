@@ -12,8 +12,8 @@ import numpy as np
 from scipy import ndimage
 
 from lsn.classical.base import ClassicalDisparity
-from lsn.pipeline.baselines import fill_holes
-from lsn.pipeline.confidence_merge import grey_image, matching_cost
+from lsn.classical.fill import fill_holes
+from lsn.merging.base import grey_image, matching_cost
 
 FEATURES = ("network", "classical", "classical valid", "gap", "network confidence",
             "classical confidence", "network cost", "classical cost", "cost gap",
@@ -37,7 +37,7 @@ def evidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarra
              right: np.ndarray, network_confidence: np.ndarray,
              lidar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(features, fill)``: the (H, W, F) evidence of :data:`FEATURES` and the classical
-    map's background fill (:func:`lsn.pipeline.baselines.fill_holes`, the third candidate).
+    map's background fill (:func:`lsn.classical.fill.fill_holes`, the third candidate).
 
     Args:
         network: (H, W) the network's disparity, px.

@@ -21,12 +21,12 @@ import numpy as np
 import torch
 
 from lsn.classical.base import ClassicalDisparity
+from lsn.merging.base import Merged
 from lsn.merging.calibration import WITHIN, Table, isotonic
 from lsn.merging.evidence import FEATURES, evidence
 from lsn.merging.learned import SOURCES, MergeModel, MergeNet, choose
 from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from lsn.config.registries import MERGES
-from lsn.pipeline.confidence_merge import Merged
 from lsn.pipeline.fusion import GUIDE_LIDAR, MERGE, checked_lidar
 from lsn.random_state import seeded
 
@@ -69,8 +69,9 @@ class SceneMaps:
 
 
 def _unscored_rule(*args: Any, **kwargs: Any) -> Merged:
-    """lsn.fuse's default merge with a placeholder confidence (zeros): the maps a merge model
-    trains on must not depend on the shipped merge model that scores the rule."""
+    """lsn.fuse's default merge, not asked to score (a function: no ``takes_score``), with a
+    placeholder confidence (zeros): the maps a merge model trains on must not depend on the
+    shipped merge model that scores the rule."""
     merged = MERGES.build(MERGE)(*args, **kwargs)
     merged.confidence = np.zeros(merged.disparity.shape, np.float32)
     return merged

@@ -8,7 +8,8 @@ network, the classical disparity (where it is valid) and the fill (where it is n
 Lidar, as the rule does, the fill in every hole). The merge's confidence is the probability of
 what it took, calibrated on held-out scenes of the tune split (:mod:`lsn.merging.calibration`).
 The same network, with the rule's own calibration, gives the rule's choice its probability
-(:func:`rule_confidence`: what :func:`lsn.fuse` reports with the default merge). Trained by
+(:func:`rule_confidence`: what the rule, :mod:`lsn.merging.confidence_merge`, gives when asked
+to score, as :func:`lsn.fuse` asks with ``return_details=True``). Trained by
 :mod:`lsn.merging.fit`.
 """
 
@@ -29,9 +30,9 @@ from lsn.classical.base import ClassicalDisparity
 from lsn.config.registries import MERGES
 from lsn.config.spec import Spec, validate
 from lsn.errors import InputError
+from lsn.merging.base import CLASSICAL, FILL, NETWORK, Merged
 from lsn.merging.calibration import Table, apply_table
 from lsn.merging.evidence import FEATURES, evidence
-from lsn.pipeline.confidence_merge import CLASSICAL, FILL, NETWORK, Merged
 
 WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "merge-learned.safetensors"
 """The shipped weights of the learned merge (their data, settings, calibration and figures in

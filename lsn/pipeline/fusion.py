@@ -31,8 +31,6 @@ from lsn.build import build_filter
 from lsn.classical.base import ClassicalDisparity, match
 from lsn.pipeline.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_scores,
                             network_confidence)
-from lsn.merging.learned import rule_confidence  # and registers "learned"
-from lsn.pipeline import confidence_merge as _merges  # noqa: F401  (registers "confidence")
 from lsn.pipeline.disparity_range import DisparityRange, round_up16, using_range
 from lsn.errors import InputError
 from lsn.factory import create_model
@@ -63,7 +61,7 @@ worse on the demo pair, see docs/weights.md)."""
 
 MERGE = "confidence"
 """The merge :func:`fuse` uses by default (:data:`lsn.MERGES`): the hand-written rule of
-:mod:`lsn.pipeline.confidence_merge`."""
+:mod:`lsn.merging.confidence_merge`."""
 
 CLASSICAL_MATCHER = "census-sgm"
 """The classical matcher :func:`fuse` merges with by default (:mod:`lsn.classical`): census +
@@ -98,12 +96,15 @@ class FuseResult:
         disparity: (H, W) float32 dense left disparity: the merge.
         confidence: (H, W) float32 in [0, 1], of ``disparity``: the probability that the
             pixel is within 3 px of the truth, calibrated on the tune split's held-out scenes
-            (:mod:`lsn.merging.calibration`): the merge's own where it gives one
-            (``merge="learned"``), else that of the estimate the merge took by the shipped
-            :class:`~lsn.merging.learned.MergeModel` through the rule's calibration
-            (:func:`~lsn.merging.learned.rule_confidence`); with no classical matcher
-            (``classical=None``) :mod:`lsn.pipeline.confidence`'s blend of the network's
-            spread and the kept Lidar points' agreement (not a calibrated probability).
+            (:mod:`lsn.merging.calibration`): the merge's own (``Merged.confidence``; a
+            merge whose ``takes_score`` is True is asked for it with ``score=True``): the
+            learned merge's, or for the rule (the default) that of the estimate it took by
+            the shipped :class:`~lsn.merging.learned.MergeModel` through the rule's
+            calibration (:func:`~lsn.merging.learned.rule_confidence`); with no classical
+            matcher (``classical=None``), or a merge that gives none,
+            :mod:`lsn.pipeline.confidence`'s blend of the network's spread and the kept
+            Lidar points' and the classical matcher's agreement (not a calibrated
+            probability).
         network: (H, W) float32, the network's own disparity before the merge.
         network_confidence: (H, W) float32 in [0, 1], the network's own confidence c_net
             (the spread of its distribution alone, :mod:`lsn.pipeline.confidence`).
@@ -116,7 +117,7 @@ class FuseResult:
         classical: the classical matcher's result (H, W) (resized by the nearest pixel
             from the working scale), or None when off.
         source: (H, W) uint8, what each pixel of the merge took
-            (:data:`lsn.pipeline.confidence_merge.NETWORK`, ``CLASSICAL`` or ``FILL``).
+            (:data:`lsn.merging.base.NETWORK`, ``CLASSICAL`` or ``FILL``).
         range: the disparity range the network ran with (:mod:`lsn.pipeline.disparity_range`).
         records: the adaptation's per-step log records (loss terms, kept/removed counts).
         lidar_contradicted: with ``guide_lidar="checked"``, the share of the Lidar's points
@@ -190,10 +191,10 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
        steer the matcher; ``"verified"``: the points the network's Verify test keeps;
        ``"raw"``: every point);
     4. the merge (``merge``, a :data:`lsn.MERGES` entry; by default the confidence-aware rule,
-       :func:`lsn.pipeline.confidence_merge.confidence_merge`): the classical disparity where it is valid and explains the images better than the
-       network, the network elsewhere where it is valid; where it is not, the network when
-       there is a Lidar and the network is sure of itself (:mod:`lsn.pipeline.confidence`), else the
-       classical background fill.
+       :func:`lsn.merging.confidence_merge.confidence_merge`): the classical disparity where
+       it is valid and explains the images better than the network, the network elsewhere
+       where it is valid; where it is not, the network when there is a Lidar and the network
+       is sure of itself (:mod:`lsn.pipeline.confidence`), else the classical background fill.
 
     The caller's random state (Python, NumPy, torch, CUDA) is left as it was.
 
@@ -335,7 +336,8 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
             found = match(matcher, pair[0], pair[1], chosen.max_disparity, guide)
     own = own[0, 0].cpu().numpy()
     merged = merger(own, found, pair[0], pair[1], fill_holes=lidars[0] is None,
-                    network_confidence=own_confidence, lidar=guide)
+                    network_confidence=own_confidence, lidar=guide,
+                    **_scoring(merger, return_details))
     disparity = _disparity_at(merged.disparity, size)
     if not return_details:
         return disparity
@@ -351,20 +353,23 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                                              lidar_full.cpu()).mask_left[0, 0].numpy()
         lidar_input = lidar_full[0, 0].cpu().numpy()
         lidar_kept = np.where(kept, lidar_input, 0.0)
-    own_confidence_small, own_confidence = own_confidence, _map_at(own_confidence, size)
+    own_confidence = _map_at(own_confidence, size)
     sure = None if found is None else np.where(classical_maps.valid,
                                                 classical_maps.disparity, 0.0)
-    if merged.confidence is None and found is not None:  # the rule's choice, scored
-        merged.confidence = rule_confidence(own, found, pair[0], pair[1], own_confidence_small,
-                                            guide, merged.source)
     confidence = (_map_at(merged.confidence, size) if merged.confidence is not None else
                   blend(own_confidence, disparity, (lidar_kept, LIDAR_WEIGHT),
-                        (sure, CLASSICAL_WEIGHT)))  # the network's, without a matcher
+                        (sure, CLASSICAL_WEIGHT)))  # no matcher, or a merge that gives none
     return FuseResult(disparity=disparity, confidence=confidence, network=network,
                       network_confidence=own_confidence, lidar_left=lidar_input,
                       kept_left=kept, classical=classical_maps,
                       source=resize_nearest(merged.source, size), range=chosen,
                       records=records, lidar_contradicted=contradicted)
+
+
+def _scoring(merger: Any, score: bool) -> dict[str, bool]:
+    """``score=True`` for a merge that takes it (its ``takes_score`` is True, as the rule's),
+    when the caller wants the merge's confidence; a merge that does not is called without it."""
+    return {"score": True} if score and getattr(merger, "takes_score", False) else {}
 
 
 def _disparity_at(disparity: np.ndarray, size: tuple[int, int]) -> np.ndarray:

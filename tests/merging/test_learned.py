@@ -8,10 +8,10 @@ from safetensors.torch import save_file
 
 import lsn
 from lsn.classical.base import ClassicalDisparity
+from lsn.merging.base import CLASSICAL, FILL, NETWORK
 from lsn.merging.evidence import FEATURES, LIDAR_REACH, evidence
 from lsn.merging.fit import bad3, train
 from lsn.merging.learned import LearnedMerge, MergeNet, choose
-from lsn.pipeline.confidence_merge import CLASSICAL, FILL, NETWORK
 
 
 def classical(disparity, valid, confidence=0.5):

@@ -16,7 +16,7 @@ and averaged over it. So each pixel takes
 2. else, where the classical disparity is valid, the network's;
 3. where it is not (occlusions, texture-less surfaces): the network's when it has a Lidar to
    go by and is sure of itself (c_net at least :data:`MIN_NETWORK_CONFIDENCE`), else the
-   classical background fill (:func:`lsn.pipeline.baselines.fill_holes`); without a Lidar
+   classical background fill (:func:`lsn.classical.fill.fill_holes`); without a Lidar
    (``fill_holes=True``, what :func:`lsn.fuse` does then) the fill everywhere there, which
    beat the Lidar-less network (mean bad-3 0.058 against 0.075).
 
@@ -34,49 +34,26 @@ Every array is (H, W), disparities in px of that size.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from pydantic import Field
-from scipy import ndimage
 
-from lsn.pipeline import baselines
+from lsn.classical import fill
 from lsn.classical.base import ClassicalDisparity
 from lsn.config.registries import MERGES
 from lsn.config.spec import Spec, validate
 from lsn.errors import InputError
+from lsn.merging.base import CLASSICAL, FILL, WINDOW, Merged, grey_image, matching_cost
+from lsn.merging.learned import rule_confidence
 
 MIN_CONFIDENCE = 0.0
 """Least classical confidence taken (0: every pixel the left-right check kept)."""
-
-WINDOW = 7
-"""Side of the neighbourhood of the matching cost, px."""
 
 MIN_NETWORK_CONFIDENCE = 0.1
 """Least c_net (:mod:`lsn.pipeline.confidence`: exp(-sigma / 2), sigma the spread of the network's
 distribution, px) at which the network's disparity stands in a classical hole; below it the
 background fill does (a spread above ~4.6 px)."""
-
-NETWORK, CLASSICAL, FILL = 0, 1, 2
-"""Values of :attr:`Merged.source`: the network, the classical disparity, its hole fill."""
-
-
-@dataclass
-class Merged:
-    """What :func:`confidence_merge` returns.
-
-    Attributes:
-        disparity: (H, W) float32, px.
-        source: (H, W) uint8, which estimate each pixel took: :data:`NETWORK`,
-            :data:`CLASSICAL` or :data:`FILL`.
-        confidence: (H, W) float32 in [0, 1], the merge's own probability that each pixel
-            is within 3 px, where the merge gives one (the learned merge); None for the rule.
-    """
-
-    disparity: np.ndarray
-    source: np.ndarray
-    confidence: np.ndarray | None = None
 
 
 def _check(x: np.ndarray, name: str, shape: tuple[int, ...] | None) -> np.ndarray:
@@ -87,47 +64,6 @@ def _check(x: np.ndarray, name: str, shape: tuple[int, ...] | None) -> np.ndarra
     if not np.isfinite(x).all() or (x < 0).any():
         raise InputError(f"{name}: expected finite disparities >= 0 px")
     return x
-
-
-def grey_image(image: np.ndarray, name: str, shape: tuple[int, int]) -> np.ndarray:
-    """``image`` ((H, W, 3) or (H, W), of ``shape``) as (H, W) float32 grey, the channels'
-    mean; ``name`` names it in the error for another size."""
-    image = np.asarray(image)
-    if image.shape[:2] != shape or image.ndim not in (2, 3):
-        raise InputError(f"{name}: expected an image of size {shape} (the network's), got "
-                         f"shape {image.shape}")
-    grey = image.astype(np.float32)
-    return grey.mean(axis=2) if grey.ndim == 3 else grey
-
-
-def matching_cost(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
-                  window: int = WINDOW) -> np.ndarray:
-    """How badly ``disparity`` explains the pair, per pixel (lower is better).
-
-    The left image against the right one warped by ``disparity`` (linear interpolation
-    along the row), each minus its ``window x window`` mean, absolute difference averaged
-    over the window. Pixels whose match falls outside the right image cost ``inf``.
-
-    Args:
-        left, right: (H, W) grey images (any scale, the same for both).
-        disparity: (H, W) px.
-
-    Returns:
-        (H, W) float32.
-    """
-    height, width = disparity.shape
-    x = np.arange(width, dtype=np.float32)[None] - disparity
-    x0 = np.floor(x)
-    frac = x - x0
-    lo = np.clip(x0.astype(np.int64), 0, width - 1)
-    hi = np.clip(lo + 1, 0, width - 1)
-    rows = np.arange(height)[:, None]
-    warped = (1 - frac) * right[rows, lo] + frac * right[rows, hi]
-    error = np.abs((left - ndimage.uniform_filter(left, window))
-                   - (warped - ndimage.uniform_filter(warped, window)))
-    cost = ndimage.uniform_filter(error, window)
-    cost[x < 0] = np.inf
-    return cost.astype(np.float32)
 
 
 def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
@@ -143,7 +79,7 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
             network's disparity is returned).
         left, right: the pair at that size ((H, W, 3) or (H, W)), for the matching costs;
             None: every confident classical pixel is taken.
-        min_confidence, window: see :data:`MIN_CONFIDENCE`, :data:`WINDOW`.
+        min_confidence, window: see :data:`MIN_CONFIDENCE`, :data:`~lsn.merging.base.WINDOW`.
         fill_holes: where the classical disparity is invalid, take its background fill
             instead of the network's (see the module).
         network_confidence: (H, W) the network's own confidence c_net in [0, 1]: where it
@@ -152,7 +88,7 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
             trusted everywhere.
 
     Returns:
-        A :class:`Merged`.
+        A :class:`~lsn.merging.base.Merged` (its ``confidence`` None).
 
     Example:
         >>> net = np.full((2, 3), 10.0, np.float32)
@@ -188,7 +124,7 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
     source[take] = CLASSICAL
     holes = ~valid & (unsure | fill_holes)  # without a Lidar every hole takes the fill
     if holes.any() and valid.any():  # nothing to fill from: the network
-        out[holes] = baselines.fill_holes(np.where(valid, disparity, 0.0))[holes]
+        out[holes] = fill.fill_holes(np.where(valid, disparity, 0.0))[holes]
         source[holes] = FILL
     return Merged(out, source)
 
@@ -209,9 +145,13 @@ class ConfidenceMergeSpec(Spec):
 class ConfidenceMerge:
     """:func:`confidence_merge` configured once, as :data:`lsn.MERGES` builds it:
     ``ConfidenceMerge(...)(network, classical, left, right, fill_holes=...,
-    network_confidence=...)`` -> :class:`Merged`. Arguments: :class:`ConfidenceMergeSpec`'s."""
+    network_confidence=..., lidar=..., score=...)`` -> :class:`~lsn.merging.base.Merged`.
+    Arguments: :class:`ConfidenceMergeSpec`'s."""
 
     Spec = ConfidenceMergeSpec
+    takes_score = True
+    """It takes ``score=`` (:data:`lsn.MERGES`): :func:`lsn.fuse` passes ``score=True`` with
+    ``return_details=True``."""
 
     def __init__(self, min_confidence: float = MIN_CONFIDENCE, window: int = WINDOW,
                  min_network_confidence: float = MIN_NETWORK_CONFIDENCE):
@@ -228,9 +168,19 @@ class ConfidenceMerge:
     def __call__(self, network: np.ndarray, classical: ClassicalDisparity | None,
                  left: np.ndarray | None = None, right: np.ndarray | None = None, *,
                  fill_holes: bool = False, network_confidence: np.ndarray | None = None,
-                 lidar: np.ndarray | None = None) -> Merged:
-        """``lidar`` is not read by the rule."""
-        return confidence_merge(network, classical, left, right,
-                                min_confidence=self.min_confidence, window=self.window,
-                                fill_holes=fill_holes, network_confidence=network_confidence,
-                                min_network_confidence=self.min_network_confidence)
+                 lidar: np.ndarray | None = None, score: bool = False) -> Merged:
+        """``score``: also give the merge's ``confidence``, the probability that what each
+        pixel took is within 3 px, by the shipped learned merge's network through the rule's
+        calibration (:func:`lsn.merging.learned.rule_confidence`; it reads ``lidar``, which
+        the rule itself does not); None without a classical result (nothing was merged)."""
+        merged = confidence_merge(network, classical, left, right,
+                                  min_confidence=self.min_confidence, window=self.window,
+                                  fill_holes=fill_holes, network_confidence=network_confidence,
+                                  min_network_confidence=self.min_network_confidence)
+        if score and classical is not None:
+            if left is None or right is None or network_confidence is None:
+                raise InputError("left, right, network_confidence: the rule's score needs the "
+                                 "pair and the network's confidence, got None")
+            merged.confidence = rule_confidence(network, classical, left, right,
+                                                network_confidence, lidar, merged.source)
+        return merged
