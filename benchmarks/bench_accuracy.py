@@ -28,6 +28,7 @@ protocol, with the scene's own camera), and the seconds each row took, for:
 - ``lsn network``: the fusion network alone (the shipped weights, the range from the
   data, no adaptation, no merge);
 - ``lsn.fuse``: :func:`lsn.fuse` at its defaults (its seconds with ``return_details=True``);
+  and with the merge that is not its default (the rule, or the learned merge);
 - ``oracle``: per pixel, whichever of lsn.fuse's two estimates (the network's, the guided
   census SGM's where valid) is nearer the truth (:func:`lsn.merging.fit.oracle`): the
   ceiling of its merge;
@@ -71,27 +72,36 @@ from lsn.io import to_uint8
 from lsn.metrics import evaluate
 from lsn.pipeline.baselines import fill_holes, nearest_fill, sgbm_lidar_fill
 from lsn.pipeline.disparity_range import choose_range
+from lsn.pipeline.fusion import MERGE
 
-REGIONS = ("all", "noc")
+REGIONS = ("all", "noc", "cars", "elsewhere")
 METRICS = {"bad2": "bad2", "bad3": "bad3", "d1": "kitti_bad3", "epe": "epe",
-           "abs_rel": "abs_rel"}
+           "abs_rel": "abs_rel", "d1_2": "kitti_bad2", "d1_5": "kitti_bad5",
+           "delta1": "delta1"}
 """The figures kept per region: name here -> :func:`lsn.metrics.evaluate`'s."""
 CLASSICAL_ROWS = ("nearest fill", "IP-Basic", "SGBM", "SGBM, left-right checked",
                   "SGBM + Lidar fill", "census SGM", "census SGM guided + Lidar fill",
                   "census SGM guided, holes filled", "VPP + SGBM + Lidar fill",
                   "VPP + census SGM, holes filled", "VPP + guided census SGM + Lidar fill",
-                  "VPP + guided census SGM, holes filled")
+                  "VPP + guided census SGM, holes filled",
+                  "census SGM guided by the checked Lidar, holes filled",
+                  "VPP + census SGM guided by the checked Lidar, holes filled")
 """Every row without a network: the "best classical row" is the best of these."""
 ORACLE = "oracle: per-pixel best of lsn's two"
-LSN_ROWS = ("lsn stereo-only", "lsn network", "lsn.fuse", ORACLE)
+OTHER_MERGE = ("lsn.fuse, merge=\"confidence\" (the rule)" if MERGE != "confidence"
+               else "lsn.fuse, merge=\"learned\"")
+"""lsn.fuse with the merge that is not its default."""
+LSN_ROWS = ("lsn stereo-only", "lsn network", "lsn.fuse", OTHER_MERGE, ORACLE)
 NO_LIDAR_ROWS = ("SGBM", "SGBM, left-right checked", "census SGM", "lsn stereo-only")
 """Rows that never read the Lidar: run once per scene and range, shared by its versions."""
 
 
 def scores(pred: np.ndarray, scene: Any, mask: np.ndarray | None = None
            ) -> dict[str, dict[str, float] | None]:
-    """``region -> {bad2, bad3, d1, epe, abs_rel}`` of ``pred`` against ``scene.gt`` (``all``)
-    and ``scene.gt_noc`` (``noc``; None where the scene has none), within ``mask`` if given.
+    """``region -> {bad2, bad3, d1, epe, abs_rel, ...}`` (:data:`METRICS`) of ``pred`` against
+    ``scene.gt`` (``all``), ``scene.gt_noc`` (``noc``), and on KITTI's cars and elsewhere
+    (``cars``, ``elsewhere``: its object map); None where the scene lacks what a region
+    needs; within ``mask`` if given.
 
     Every judged pixel counts: a prediction of 0 px or less (or not finite) is scored as
     1e-3 px, not left out (:func:`lsn.metrics.evaluate` skips pixels without a prediction).
@@ -99,8 +109,12 @@ def scores(pred: np.ndarray, scene: Any, mask: np.ndarray | None = None
     pred = np.nan_to_num(np.asarray(pred, np.float64), nan=0.0, posinf=0.0, neginf=0.0)
     pred = np.maximum(pred, 1e-3)
     out: dict[str, dict[str, float] | None] = {}
-    for region, gt in (("all", scene.gt), ("noc", getattr(scene, "gt_noc", None))):
-        if gt is None:
+    objects = getattr(scene, "objects", None)
+    regions = (("all", scene.gt), ("noc", getattr(scene, "gt_noc", None)),
+               ("cars", None if objects is None else np.where(objects > 0, scene.gt, 0.0)),
+               ("elsewhere", None if objects is None else np.where(objects > 0, 0.0, scene.gt)))
+    for region, gt in regions:
+        if gt is None or not (gt > 0).any():
             out[region] = None
             continue
         values = evaluate(pred, gt, focal=scene.focal, baseline=scene.baseline,
@@ -125,6 +139,9 @@ def run_scene(scene: Any, adapt: int, shared: dict | None = None, progress: bool
     range, across the versions of a scene: pass the same dict for all of them.
     """
     left, right, lidar = scene.left, scene.right, scene.lidar_left
+    # lsn.fuse takes the Lidar as a user gives it: a real scan's points and its calibration
+    # (both views projected from the scan), else the map
+    given = scene.lidar_input() if hasattr(scene, "lidar_input") else {"lidar_left": lidar}
     has_lidar = bool((lidar > 0).any())
     shared = {} if shared is None else shared
     rows: dict[str, dict[str, Any]] = {}
@@ -167,25 +184,47 @@ def run_scene(scene: Any, adapt: int, shared: dict | None = None, progress: bool
         lambda: sgbm_lidar_fill(classical(census=True, guided=True, patterns=True), lidar))
     add("VPP + guided census SGM, holes filled",
         lambda: fill_holes(classical(census=True, guided=True, patterns=True).disparity))
+    def checked() -> np.ndarray:
+        """The Lidar without the points the unguided census SGM's left-right checked pixels
+        contradict (more than 3 px off): the classical engineer's filter."""
+        found = census_sgm(left, right, max_disparity=d)
+        wrong = found.valid & (lidar > 0) & (np.abs(lidar - found.disparity) > 3.0)
+        return np.where(wrong, 0.0, lidar).astype(np.float32)
+
+    add("census SGM guided by the checked Lidar, holes filled",
+        lambda: fill_holes(census_sgm(left, right, max_disparity=d,
+                                      lidar_left=checked()).disparity))
+
+    def vpp_checked() -> np.ndarray:
+        kept = checked()
+        painted = vpp.virtual_patterns(left, right, kept)
+        return fill_holes(census_sgm(*painted, max_disparity=d, lidar_left=kept).disparity)
+
+    add("VPP + census SGM guided by the checked Lidar, holes filled", vpp_checked)
     add("lsn stereo-only", lambda: lsn.fuse(left, right, None, progress=False))
-    add("lsn network", lambda: lsn.fuse(left, right, lidar, classical=None, return_details=True,
-                                       progress=False).network)
+    add("lsn network", lambda: lsn.fuse(left, right, **given, classical=None,
+                                       return_details=True, progress=False).network)
     details: dict[str, Any] = {}
 
     def fuse_with_details() -> np.ndarray:
-        details["result"] = lsn.fuse(left, right, lidar, progress=False, return_details=True)
+        details["result"] = lsn.fuse(left, right, **given, progress=False, return_details=True)
         return details["result"].disparity
 
     fused = add("lsn.fuse", fuse_with_details)
+    add(OTHER_MERGE, lambda: lsn.fuse(left, right, **given, progress=False,
+                                      merge="confidence" if MERGE != "confidence" else "learned"))
     add(ORACLE, lambda: oracle(details["result"].network, details["result"].classical, scene.gt))
     if adapt:
-        add(f"lsn.fuse + {adapt} steps", lambda: lsn.fuse(left, right, lidar,
+        add(f"lsn.fuse + {adapt} steps", lambda: lsn.fuse(left, right, **given,
                                                           adapt_steps=adapt,
                                                           progress=progress))
     if has_lidar:
         on_lidar = lidar > 0
-        rows["lsn.fuse"]["lidar"] = {"lidar bad3": scores(lidar, scene, on_lidar)["all"]["bad3"],
-                                     "fuse bad3": scores(fused, scene, on_lidar)["all"]["bad3"]}
+        raw, ours = scores(lidar, scene, on_lidar)["all"], scores(fused, scene, on_lidar)["all"]
+        rows["lsn.fuse"]["lidar"] = {"lidar bad3": raw["bad3"], "fuse bad3": ours["bad3"],
+                                     "lidar": raw, "fuse": ours,
+                                     "density": float((on_lidar & (scene.gt > 0)).sum()
+                                                      / max(int((scene.gt > 0).sum()), 1))}
     return rows
 
 
@@ -195,17 +234,24 @@ Record = dict[str, Any]
 (:func:`run_scene`)."""
 
 
+def _unit(record: Record) -> str:
+    """What the intervals draw: the scene, or for a driving frame its drive (the frames of
+    one drive are near-copies: drawn as one, their mean)."""
+    return record.get("group") or record["scene"]
+
+
 def _values(records: list[Record], rows: list[str], region: str, metric: str
             ) -> dict[str, dict[str, dict[object, float]]]:
-    """``row -> scene -> seed -> value`` (the mean over the scene's versions at that seed),
-    over the scenes where every row has the figure (:mod:`lsn.intervals`' form)."""
+    """``row -> scene -> seed -> value`` (the mean over the scene's versions at that seed;
+    a drive's frames are one scene, :func:`_unit`), over the scenes where every row has the
+    figure (:mod:`lsn.intervals`' form)."""
     out: dict[str, dict[str, dict[object, list[float]]]] = {r: {} for r in rows}
     for record in records:
         figures = [record["rows"][r].get(region) if r in record["rows"] else None for r in rows]
         if any(f is None or not np.isfinite(f[metric]) for f in figures):
             continue
         for row, f in zip(rows, figures):
-            out[row].setdefault(record["scene"], {}).setdefault(record["seed"], []).append(
+            out[row].setdefault(_unit(record), {}).setdefault(record["seed"], []).append(
                 f[metric])
     return {row: {scene: {seed: float(np.mean(v)) for seed, v in seeds.items()}
                   for scene, seeds in scenes.items()} for row, scenes in out.items()}
@@ -216,7 +262,7 @@ def _lidar_values(records: list[Record], key: str) -> dict[str, dict[object, flo
     for record in records:
         figure = record["rows"]["lsn.fuse"].get("lidar", {}).get(key)
         if figure is not None and np.isfinite(figure):
-            out.setdefault(record["scene"], {}).setdefault(record["seed"], []).append(figure)
+            out.setdefault(_unit(record), {}).setdefault(record["seed"], []).append(figure)
     return {scene: {seed: float(np.mean(v)) for seed, v in seeds.items()}
             for scene, seeds in out.items()}
 
@@ -287,7 +333,7 @@ def verdicts(records: list[Record], figures: dict[str, Any], draws: int = 2000) 
              said("lsn.fuse", "all", "epe")]
     rows = list(records[0]["rows"])
     for name, other in (("lsn stereo-only", "census SGM"), ("lsn.fuse", "lsn network"),
-                        ("lsn.fuse", ORACLE)):
+                        ("lsn.fuse", OTHER_MERGE), ("lsn.fuse", ORACLE)):
         if name not in rows or other not in rows:  # records of a run before the row was
             continue
         values = _values(records, rows, "all", "bad3")
@@ -365,16 +411,130 @@ def before_after_table(before: list[Record], after: list[Record], draws: int = 2
     return "\n".join(lines)
 
 
+PAPER_TABLE_1 = {
+    "Input Lidar": ("-", "0.0572", "0.0457", "0.0375", "-", "7.27%"),
+    "S2D (Ma & Karaman), supervised": ("0.0665", "0.0849", "0.0659", "0.0430", "0.9626",
+                                       "100%"),
+    "SINet (Uhrig et al.), supervised": ("0.0659", "0.0908", "0.0660", "0.0456", "0.9576",
+                                         "100%"),
+    "Probabilistic fusion (Maddern & Newman)": ("-", "-", "0.0591", "-", "-", "99.6%"),
+    "CNN fusion (Park et al.), supervised": ("-", "-", "0.0484", "-", "-", "99.8%"),
+    "LidarStereoNet, stereo": ("0.0572", "0.0540", "0.0345", "0.0220", "0.9731", "100%"),
+    "LidarStereoNet, stereo + Lidar": ("0.0350", "0.0287", "0.0198", "0.0126", "0.9872",
+                                       "100%"),
+}
+"""The paper's Table 1 (KITTI 141, non-occluded pixels ``disp_noc_0``, > N px by KITTI's rule):
+Abs Rel, > 2, > 3, > 5 px, delta < 1.25, density."""
+
+PAPER_COLUMNS = (("all", "abs_rel"), ("all", "d1_2"), ("all", "d1"), ("all", "d1_5"),
+                 ("all", "delta1"), ("cars", "d1"), ("elsewhere", "d1"))
+
+
+def frame_bootstrap(values: dict[str, dict[str, dict[object, float]]], draws: int,
+                    seed: int = 0) -> dict[str, np.ndarray]:
+    """``row -> (draws,)`` resampled means over frames: drives drawn with replacement, then
+    each drawn drive's frames, every row on the same draws (paired); the mean pools the
+    drawn frames (a frame weighs alike, as the paper's per-image mean)."""
+    rows = list(values)
+    drives = sorted(values[rows[0]])
+    frames = {d: sorted(values[rows[0]][d], key=str) for d in drives}
+    rng = np.random.default_rng(seed)
+    out = {row: np.empty(draws) for row in rows}
+    for i in range(draws):
+        picked = [(d, f) for d in rng.choice(drives, len(drives))
+                  for f in rng.choice(len(frames[d]), len(frames[d]))]
+        for row in rows:
+            out[row][i] = np.mean([values[row][d][frames[d][f]] for d, f in picked])
+    return out
+
+
+def paper_table(records: list[Record], draws: int = 2000) -> str:
+    """The paper's Table 1 side by side: on the driving frames with their real 64-beam scans
+    (``@scan``), each row's mean over frames of Abs Rel, > 2 / 3 / 5 px by KITTI's rule,
+    delta < 1.25, D1 on cars and elsewhere (KITTI's object map), the > 3 px interval over
+    drives (:func:`frame_bootstrap`: drives, then frames within) and its ratio to the best
+    classical row; the input Lidar at its own pixels; then the paper's figures."""
+    scans = [r for r in records if r["version"].endswith("@scan") and r.get("group")]
+    if not scans:
+        return ""
+    rows = list(scans[0]["rows"])
+
+    def values(row: str, region: str, metric: str) -> dict[str, dict[object, float]]:
+        out: dict[str, dict[object, float]] = {}
+        for r in scans:
+            f = r["rows"][row].get(region) if row in r["rows"] else None
+            if f is not None and np.isfinite(f[metric]):
+                out.setdefault(r["group"], {})[r["scene"]] = f[metric]
+        return out
+
+    def frame_mean(by_drive: dict[str, dict[object, float]]) -> float:
+        found = [x for frames in by_drive.values() for x in frames.values()]
+        return float(np.mean(found)) if found else float("nan")
+
+    d1 = {row: values(row, "all", "d1") for row in rows}
+    best = min((r for r in CLASSICAL_ROWS if r in rows), key=lambda r: frame_mean(d1[r]))
+    means = frame_bootstrap(d1, draws)
+    frames = len(scans)
+    lines = [f"{frames} frames of {len({r['group'] for r in scans})} drives, the real scan (64 "
+             "beams) as the input; all pixels with ground truth (disp_occ_0); > N px by KITTI's "
+             "rule (more than N px and 5%); > 3 px [95% interval over drives]; ratio to the best "
+             f"classical row ({best}) [95% paired interval]", "",
+             "| row | Abs Rel | > 2 px | > 3 px | > 5 px | delta < 1.25 | density | D1 cars | "
+             "D1 elsewhere | > 3 px / best classical |", "|" + " --- |" * 10]
+    lidar = [r["rows"]["lsn.fuse"].get("lidar", {}) for r in scans]
+    lidar = [x for x in lidar if "lidar" in x]
+    if lidar:
+        cells = [np.mean([x["lidar"][m] for x in lidar]) for m in
+                 ("abs_rel", "d1_2", "d1", "d1_5", "delta1")]
+        lines.append("| input Lidar, at its own pixels | " + " | ".join(
+            _cell(c) for c in cells) + f" | {np.mean([x['density'] for x in lidar]):.2%} | "
+            "| | |")
+    for row in rows:
+        cells = []
+        for region, metric in PAPER_COLUMNS:
+            mean = frame_mean(values(row, region, metric))
+            if (region, metric) == ("all", "d1"):
+                low, high = interval(means[row])
+                cells.append(_cell(mean, low, high))
+            else:
+                cells.append(_cell(mean))
+            if (region, metric) == ("all", "delta1"):
+                cells.append("100%")
+        low, high = interval(means[row] / means[best])
+        ratio = frame_mean(d1[row]) / frame_mean(d1[best])
+        lines.append(f"| {row} | " + " | ".join(cells)
+                     + f" | {_cell(ratio, low, high, '{:.2f}')}x |")
+    lines.append("")
+    for name, other in (("lsn.fuse", best), ("lsn.fuse", "lsn network"),
+                        ("lsn.fuse", OTHER_MERGE), ("lsn.fuse", ORACLE)):
+        if name in rows and other in rows:
+            low, high = interval(means[name] / means[other])
+            ratio = frame_mean(d1[name]) / frame_mean(d1[other])
+            verdict = ("better" if high < 1 else "worse" if low > 1 else "not told apart")
+            lines.append(f"- {name} / {other}, > 3 px: {ratio:.2f}x [{low:.2f}, {high:.2f}]: "
+                         f"{verdict}")
+    lines += ["", "The paper's Table 1 (KITTI 141, 141 frames, **non-occluded** pixels only, "
+              "`disp_noc_0`, which these files lack: all pixels are harder):", "",
+              "| row | Abs Rel | > 2 px | > 3 px | > 5 px | delta < 1.25 | density |",
+              "|" + " --- |" * 7]
+    lines += [f"| {name} | " + " | ".join(cells) + " |" for name, cells in PAPER_TABLE_1.items()]
+    return "\n".join(lines)
+
+
 def table(records: list[Record], per_scene: bool = False, draws: int = 2000) -> str:
     """The summary with intervals and verdicts, then (``per_scene``) the per-scene lines."""
-    scenes = dict.fromkeys(r["scene"] for r in records)
+    scenes = dict.fromkeys(_unit(r) for r in records)
     seeds = sorted({r["seed"] for r in records if r["seed"] is not None})
     text, figures = summary_table(records, draws)
-    head = (f"{len(scenes)} scenes, {len(dict.fromkeys(r['version'] for r in records))} "
+    head = (f"{len(scenes)} scenes (a drive's frames one), "
+            f"{len(dict.fromkeys(r['version'] for r in records))} "
             f"scene versions (Lidar densities), Lidar seeds {seeds or 'none'}; each cell: the "
             "mean over scenes (each scene's mean over its versions and seeds first) [95% "
             f"bootstrap interval over scenes and seeds, {draws} draws]")
     out = [head, "", text, "", *verdicts(records, figures, draws)]
+    paper = paper_table(records, draws)
+    if paper:
+        out += ["", "## The paper's Table 1 side by side", "", paper]
     if per_scene:
         out += ["", per_scene_table(records)]
     return "\n".join(out)
@@ -414,7 +574,8 @@ def _scene_versions(args: argparse.Namespace) -> Iterator[list[Any]]:
             continue
         versions = []
         for i, seed in enumerate(args.seeds):
-            found = validation_scenes(split=args.split, seed=seed, names=[base])
+            found = validation_scenes(split=args.split, seed=seed, names=[base],
+                                      lines=args.lines, real_lines=args.real_lines)
             versions += [v for v in found if v.seed is not None or i == 0]
         yield versions
 
@@ -435,6 +596,10 @@ def main(argv: list[str] | None = None) -> str:
                         help="seeds of the simulated Lidar (a real scan has one)")
     parser.add_argument("--scenes", nargs="+", default=None,
                         help="only scenes whose name contains one of these")
+    parser.add_argument("--lines", type=int, nargs="+", default=[64, 16],
+                        help="beams of the simulated Lidars")
+    parser.add_argument("--real-lines", type=int, nargs="+", default=[64, 32, 16],
+                        help="input beams of the real scans (64: all)")
     parser.add_argument("--adapt", type=int, default=0,
                         help="also run lsn.fuse with this many adaptation steps")
     parser.add_argument("--synthetic", type=int, default=0,
@@ -466,7 +631,8 @@ def main(argv: list[str] | None = None) -> str:
                 continue
             rows = run_scene(scene, args.adapt, shared)
             records.append({"scene": scene.name.partition("@")[0], "version": scene.name,
-                            "seed": scene.seed, "rows": rows})
+                            "seed": scene.seed, "rows": rows,
+                            "group": getattr(scene, "group", None)})
             print(f"{scene.name} seed {scene.seed}: " + ", ".join(
                 f"{k} {v['all']['bad3']:.4f}" for k, v in rows.items()), file=sys.stderr,
                 flush=True)

@@ -40,7 +40,7 @@ from lsn.merging.calibration import WITHIN
 from lsn.merging.evidence import FEATURES
 from lsn.data.validation import validation_scenes
 from lsn.merging.fit import bad3, oracle3, version_maps
-from lsn.merging.learned import choose, load_merge_model, shipped
+from lsn.merging.merge_model import choose, load_merge_model, shipped
 from lsn.metrics import expected_calibration_error, reliability, sparsification
 
 CONFIDENCES = ("network spread", "blend", "rule", "learned")

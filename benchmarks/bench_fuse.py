@@ -52,7 +52,7 @@ import torch
 import lsn
 from bench_classical import kitti_frame, median_seconds, opencv_sgbm, peak_mb  # beside this
 from lsn.classical.base import match
-from lsn.merging.learned import rule_confidence
+from lsn.merging.confidence_merge import rule_confidence
 from lsn.pipeline.confidence import blend, network_confidence
 from lsn.merging.confidence_merge import ConfidenceMerge
 from lsn.factory import create_model
@@ -82,7 +82,7 @@ a raw scan), choosing the disparity range, the check of the Lidar that guides th
 (SGBM, ``guide_lidar="checked"``), the classical matcher, the network (the Verify
 pass with ``clean_lidar``), the confidence-aware merge and the upsampling of the outputs to
 the input size, the confidence maps (c_net; with ``return_details`` the calibrated probability
-of what the merge took, :func:`~lsn.merging.learned.rule_confidence`, or without a matcher
+of what the merge took, :func:`~lsn.merging.confidence_merge.rule_confidence`, or without a matcher
 the blend; their resize),
 building the network (only when ``lsn.fuse`` is not given one)."""
 

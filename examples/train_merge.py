@@ -1,23 +1,26 @@
-"""Train the learned merge on the tune split and judge it scene by scene (issue 30).
+"""Train the learned merge on every kind of tune data and choose it group by group (issue 37).
 
-Every tune scene version (the simulated Lidar at ``--lines`` and ``--seeds``, the real scan's
-versions) is run once through :func:`lsn.fuse` (the rule's merge; its maps cached in
-``--cache``); then, for each tune scene, a :class:`lsn.merging.learned.MergeNet` is trained on
-the other scenes and judged on it (leave-one-scene-out: bad-3 of the rule, the learned merge
-and the oracles, the per-pixel best of the two estimates and of the three candidates). The
-held-out probabilities of what each merge took give the calibration (isotonic, per source:
-:func:`lsn.merging.fit.calibration`), and their expected calibration error before it is
-printed. Finally one is trained on every tune scene and written with its data, settings,
-calibration and figures (``--out``, a safetensors file and the JSON beside it). The report
-split is never read.
+Every tune version is run once through :func:`lsn.fuse` (the rule's merge; its maps cached in
+``--cache``): the tune drives' KITTI 2015 frames with their real scans (64, 32 and 16 beams),
+the indoor and other scenes with ground truth under each simulated Lidar error model of
+:data:`lsn.data.noise.ERROR_MODELS` (``--lines``, ``--seeds``), and the KITTI object frame
+with held-out beams. Then a :class:`lsn.merging.merge_model.MergeNet` is trained without each
+held-out group and judged on it (:func:`lsn.merging.fit.leave_one_group_out`): each drive,
+each other scene, each error model. A line per group gives the rule's, the learned merge's,
+the network's and the oracles' mean bad-3 and D1; the learned merge may replace the rule only
+where it is worse on no group. The held-out probabilities of what each merge took give the
+calibration (isotonic, per source). Finally one is trained on every tune version and written
+with what it was fitted for (the network's weights, the matcher, the scale, the Lidar kinds),
+its settings, calibration and figures (``--out``, a safetensors file and the JSON beside it).
+The report split is never read.
 
     python examples/train_merge.py --out lsn/weights/merge-learned.safetensors
-    python examples/train_merge.py --raw 2   # + every 2nd kitti_raw_train frame (sparse labels)
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -25,40 +28,71 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lsn.data import sample_data_dir
-from lsn.data.kitti import KittiRaw
-from lsn.data.validation import holdout_scenes, validation_scenes
+from lsn.data.noise import ERROR_MODELS
+from lsn.data.validation import validation_scenes
 from lsn.merging.calibration import apply
-from lsn.merging.fit import (cached, calibration, leave_one_scene_out, samples, scene_maps,
-                             train, version_maps)
+from lsn.merging.fit import (calibration, leave_one_group_out, samples, train, version_maps)
 from lsn.metrics import expected_calibration_error
 
+KEYS = ("rule", "learned", "network", "oracle", "oracle3")
 
-def raw_maps(args: argparse.Namespace) -> list:
-    """Training frames of ``kitti_raw_train`` (every ``--raw``-th), each with every 5th beam of
-    its real scan held out as sparse labels (:func:`lsn.data.validation.holdout_scenes`, 64
-    input beams): real driving scenes, never judged."""
-    if not args.raw:
-        return []
-    data = KittiRaw(sample_data_dir() / "kitti_raw_train")
-    maps = []
-    for index in range(0, len(data), args.raw):
-        name = f"train/{data.frames[index].name}"
-        maps.append(cached(args.cache, name, lambda: _frame_maps(data, index, name)))
+
+def tune_maps(args: argparse.Namespace) -> list:
+    """The maps of every tune version: each error model's simulated Lidars (the real scans'
+    versions once, with the first)."""
+    maps, seen = [], set()
+    for noise in args.error_models:
+        found = version_maps(lambda seed, noise=noise: validation_scenes(
+            split="tune", lines=args.lines, seed=seed, noise=noise), args.cache, args.seeds)
+        maps += [m for m in found if m.name not in seen]
+        seen |= {m.name for m in found}
     return maps
 
 
-def _frame_maps(data, index, name):
-    scene = holdout_scenes(data, index, real_lines=(64,), name=name)[0]
-    return scene_maps(scene)
+def group_lines(rows: dict, keys: tuple[str, ...] = KEYS) -> tuple[list[str], dict]:
+    """A markdown line per held-out group (mean over its versions) and the figures by kind
+    (mean over groups), with the groups where each learned merge is worse than the rule."""
+    lines = ["| held out | versions | " + " | ".join(f"{k} bad-3" for k in keys) + " | "
+             + " | ".join(f"{k} D1" for k in keys) + " |", "|" + " --- |" * (2 + 2 * len(keys))]
+    figures: dict = {}
+    for fold, versions in rows.items():
+        means = {k: float(np.mean([v[k] for v in versions.values()]))
+                 for k in keys + tuple(f"{k} d1" for k in keys)}
+        lines.append(f"| {fold} | {len(versions)} | " + " | ".join(
+            f"{means[k]:.4f}" for k in keys) + " | " + " | ".join(
+            f"{means[k + ' d1']:.4f}" for k in keys) + " |")
+        kind = fold.partition("/")[0]
+        figures.setdefault(kind, {"groups": {}})["groups"][fold] = means
+    for kind, entry in figures.items():
+        groups = entry["groups"].values()
+        entry["mean"] = {k: float(np.mean([g[k] for g in groups])) for k in next(iter(groups))}
+        entry["worse than the rule"] = {
+            key: {metric: [f for f, g in entry["groups"].items()
+                           if g[f"{key}{suffix}"] > g[f"rule{suffix}"]]
+                  for metric, suffix in (("bad-3", ""), ("D1", " d1"))}
+            for key in keys if key.startswith("learned")}
+    return lines, figures
 
 
-def by_scene(rows: dict, key: str) -> float:
-    """Mean over scenes of each scene's mean over its versions."""
-    scenes: dict[str, list[float]] = {}
-    for version, row in rows.items():
-        scenes.setdefault(version.partition("@")[0], []).append(row[key])
-    return float(np.mean([np.mean(v) for v in scenes.values()]))
+def choose_margin(figures: dict, margins: list[float]) -> tuple[float | None, bool]:
+    """The learned merge to ship: the choice alone, else the smallest margin (the most
+    overruling), that is worse than the rule (bad-3 or D1) on no held-out group of any kind;
+    with none such, the one worse on the fewest groups. Returns ``(margin or None, whether
+    it is worse on no group)``."""
+    options = [None] + sorted(margins)
+    worse = {}
+    for option in options:
+        key = "learned" if option is None else f"learned@{option:g}"
+        worse[option] = sum(len(groups) for entry in figures.values() if "groups" in entry
+                            for groups in entry["worse than the rule"][key].values())
+    clean = [o for o in options if worse[o] == 0]
+    if clean:
+        return clean[0], True
+    return min(options, key=lambda o: (worse[o], -1 if o is None else o)), False
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -66,36 +100,37 @@ def main(argv: list[str] | None = None) -> dict:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--lines", type=int, nargs="+", default=[64, 16])
-    parser.add_argument("--cache", default="runs/merge-cache")
+    parser.add_argument("--error-models", nargs="+", default=list(ERROR_MODELS))
+    parser.add_argument("--cache", default="runs/merge-cache-tune")
     parser.add_argument("--hidden", type=int, default=32)
     parser.add_argument("--steps", type=int, default=300)
-    parser.add_argument("--pixels", type=int, default=5000, help="samples of each version")
-    parser.add_argument("--raw", type=int, default=0, metavar="N",
-                        help="also train on every N-th frame of kitti_raw_train, its held-out "
-                        "beams as labels (0: none)")
+    parser.add_argument("--pixels", type=int, default=2500, help="samples of each version")
+    parser.add_argument("--margins", type=float, nargs="*", default=[0.3, 0.35, 0.4, 0.45],
+                        help="also judge the learned choice overruling the rule only where "
+                        "it is this sure (|p - 1/2| above the margin)")
     parser.add_argument("--out", default=None, help="write the final merge here (safetensors)")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    maps = version_maps(lambda seed: validation_scenes(split="tune", lines=args.lines, seed=seed),
-                        args.cache, args.seeds)
-    extra = raw_maps(args)
+    maps = tune_maps(args)
     settings = {"hidden": args.hidden, "steps": args.steps, "pixels_per_version": args.pixels}
     started = time.perf_counter()
-    held_out = leave_one_scene_out(maps, args.pixels, extra, hidden=args.hidden,
-                                   steps=args.steps)
-    rows = held_out.rows
-    kinds = ("rule", "learned", "oracle", "oracle3")
-    print("| version | " + " | ".join(kinds) + " |\n|" + " --- |" * (len(kinds) + 1))
-    for version, row in rows.items():
-        print(f"| {version} | " + " | ".join(f"{row[k]:.4f}" for k in kinds) + " |")
-    figures = {k: by_scene(rows, k) for k in kinds}
-    gap = figures["rule"] - figures["oracle3"]
-    figures["gap closed"] = (figures["rule"] - figures["learned"]) / gap if gap > 0 else 0.0
-    print(f"\nleave-one-scene-out, mean bad-3 over {len({v.partition('@')[0] for v in rows})} "
-          f"tune scenes: " + ", ".join(f"{k} {figures[k]:.4f}" for k in kinds)
-          + f"; gap to the 3-candidate oracle closed: {figures['gap closed']:.0%} "
-          f"({time.perf_counter() - started:.0f} s)")
+    held_out = leave_one_group_out(maps, args.pixels, hidden=args.hidden, steps=args.steps,
+                                   margins=args.margins)
+    keys = KEYS + tuple(f"learned@{m:g}" for m in args.margins)
+    lines, figures = group_lines(held_out.rows, keys)
+    print("\n".join(lines))
+    for kind, entry in figures.items():
+        mean = entry["mean"]
+        print(f"{kind}: mean over {len(entry['groups'])} groups: " + ", ".join(
+            f"{k} {mean[k]:.4f} / D1 {mean[k + ' d1']:.4f}" for k in keys)
+            + f"; worse than the rule on {entry['worse than the rule']}")
+    print(f"({time.perf_counter() - started:.0f} s)")
+    margin, qualifies = choose_margin(figures, args.margins)
+    settings["margin"] = margin
+    figures["chosen"] = {"margin": margin, "worse than the rule on no group": qualifies}
+    print(f"chosen: {'the choice alone' if margin is None else f'margin {margin:g}'}; "
+          f"{'worse than the rule on no held-out group' if qualifies else 'worse than the rule on some group: not to be the default'}")
     curves = calibration(held_out)
     for merge, sources in held_out.taken.items():
         p = np.concatenate([np.concatenate(v[0]) for v in sources.values()])
@@ -107,17 +142,27 @@ def main(argv: list[str] | None = None) -> dict:
         figures[f"ece {merge} calibrated (in sample)"] = expected_calibration_error(fitted, right)
         print(f"{merge}: held-out ECE raw {figures[f'ece {merge} raw']:.4f}, calibrated on the "
               f"same pixels {figures[f'ece {merge} calibrated (in sample)']:.4f}")
-    out = {"figures": figures, "versions": rows, "settings": settings, "calibration": curves,
+    weights = Path(__file__).resolve().parents[1] / "lsn" / "weights"
+    out = {"figures": figures, "versions": held_out.rows, "settings": settings,
+           "calibration": curves,
+           "fitted for": {
+               "network": "lidarstereonet-lite, the shipped weights (sha256 "
+                          f"{sha256(weights / 'lidarstereonet-lite.safetensors')})",
+               "classical": "census-sgm", "guide_lidar": "checked", "scale": 1.0,
+               "lidar": ["real KITTI HDL-64E scans (64, 32, 16 beams)",
+                         *[f"simulated: {m}" for m in args.error_models]]},
            "data": {"split": "tune", "lines": args.lines, "seeds": args.seeds,
-                    "versions": [m.name for m in maps],
-                    "training frames": [m.name for m in extra]}}
+                    "error models": args.error_models,
+                    "versions": [m.name for m in maps]}}
     if args.out:
         from safetensors.torch import save_file
 
-        net = train(*samples(maps + extra, args.pixels), hidden=args.hidden, steps=args.steps)
+        from lsn.files import atomic_write_bytes
+
+        net = train(*samples(maps, args.pixels), hidden=args.hidden, steps=args.steps)
         path = Path(args.out)
         save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(path))
-        path.with_suffix(".json").write_text(json.dumps(out, indent=1) + "\n")
+        atomic_write_bytes(path.with_suffix(".json"), (json.dumps(out, indent=1) + "\n").encode())
         print(f"wrote {path} and {path.with_suffix('.json')}")
     return out
 

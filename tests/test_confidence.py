@@ -176,7 +176,7 @@ def test_fuse_details_carry_a_confidence(pair):  # noqa: F811
     """With a classical matcher, the calibrated probability of what the rule took; without
     one, the blend of c_net and the kept Lidar's agreement."""
     from lsn.merging.evidence import evidence
-    from lsn.merging.learned import shipped
+    from lsn.merging.merge_model import shipped
 
     left, right, lidar = pair
     kw = dict(model=FUSE_TINY, pretrained=False, progress=False, return_details=True)

@@ -258,6 +258,42 @@ def scanner() -> LidarNoiseSpec:
     )
 
 
+def _scanner_with(**changes: Any) -> LidarNoiseSpec:
+    return scanner().model_copy(update=changes)
+
+
+@NOISE_PRESETS.register
+def scanner_outliers() -> LidarNoiseSpec:
+    """``scanner`` with 15% random outliers instead of 3%: a badly filtered scan (the top of
+    the outlier range the learned merge is chosen over)."""
+    return _scanner_with(outliers=Outliers(fraction=0.15))
+
+
+@NOISE_PRESETS.register
+def scanner_misaligned() -> LidarNoiseSpec:
+    """``scanner`` on a rig misaligned by 1 deg and 5 cm (for the whole sequence): an
+    extrinsic from a hurried calibration."""
+    return _scanner_with(misalignment=Misalignment(rotation=1.0, translation=0.05,
+                                                   per="sequence"))
+
+
+@NOISE_PRESETS.register
+def scanner_edges() -> LidarNoiseSpec:
+    """``scanner`` with every return at a depth edge mixed (within a 2 px footprint) and 5 cm
+    of range noise: a wide-beam, noisier scanner."""
+    return _scanner_with(mixed_pixels=MixedPixels(probability=1.0, radius=2.0, min_jump=0.3),
+                         range_noise=RangeNoise(sigma=0.05))
+
+
+ERROR_MODELS = ("scanner", "clean", "realistic", "scanner-outliers", "scanner-misaligned",
+                "scanner-edges")
+"""The family of Lidar error models a learned merge is chosen over, leaving each out in
+turn (:mod:`lsn.merging.fit`), so that no one simulator is learned: lsn's presets without
+labels (``kitti-like`` needs reflective masks the scenes lack) and the three ``scanner``
+variants (outliers 3-15%, a misalignment of 0.3-1 deg, mixed returns at edges, range noise
+2-5 cm; beam counts vary with the versions' 64 and 16 lines)."""
+
+
 def lidar_noise_spec(value: Any = "clean") -> LidarNoiseSpec:
     """A :class:`LidarNoiseSpec` from a preset name, a dict or a spec."""
     if isinstance(value, LidarNoiseSpec):

@@ -68,7 +68,7 @@ from lsn.data.geometry import kept_beams, lidar_to_disparity, reduce_lines, scan
 from lsn.data.kitti import Kitti2012, Kitti2015, Kitti2015Scans, KittiObject
 from lsn.data.kitti_constants import KITTI_LINES
 from lsn.data.middlebury_classic import MiddleburyClassic
-from lsn.data.noise import simulate_lidar_map
+from lsn.data.noise import NOISE_PRESETS, simulate_lidar_map
 from lsn.data.sample import SAMPLE_DATA_ENV, StereoDataset, sample_data_dir
 from lsn.errors import InputError, size_text
 from lsn.io import read_disparity_png, read_image, read_points, to_uint8
@@ -240,18 +240,25 @@ def split_of(scene: str) -> str:
                      f"{', '.join(SPLITS['all'])}")
 
 
+def _simulated_name(scene: str, lines: int, noise: str) -> str:
+    return f"{scene}@{lines}" if noise == NOISE else f"{scene}@{lines}~{noise}"
+
+
 def scene_names(*, split: str = "tune", lines: Sequence[int] = (64, 16),
-                real_lines: Sequence[int] = REAL_LINES) -> list[str]:
+                real_lines: Sequence[int] = REAL_LINES, noise: str = NOISE) -> list[str]:
     """The names of a split's scenes, in the order :func:`validation_scenes` gives them.
 
     Args:
         split: ``"tune"`` (the default: what choices are made on), ``"report"`` or ``"all"``.
         lines: beams of the simulated Lidars.
         real_lines: input beams of the real-scan scenes (64 = ``@holdout``).
+        noise: the error model of the simulated Lidars (:data:`NOISE` by default; another
+            preset's scenes are named ``<scene>@<lines>~<preset>``).
     """
     scenes = _split_scenes(split)
     real = [f"{'' if n == KITTI_LINES else n}" for n in real_lines]
-    return ([f"{scene}@{n}" for scene in scenes if scene in GROUND_TRUTH_SCENES for n in lines]
+    return ([_simulated_name(scene, n, noise) for scene in scenes if scene in GROUND_TRUTH_SCENES
+             for n in lines]
             + [f"{scene}@holdout{suffix}" for scene in scenes
                if scene.startswith("kitti_object/") for suffix in real]
             + [f"{scene}@scan{suffix}" for scene in scenes if scene in SCAN_SCENES
@@ -279,7 +286,8 @@ def _check_lines(lines: Sequence[int], name: str) -> tuple[int, ...]:
 def validation_scenes(root: str | Path | None = None, *, split: str = "tune",
                       lines: Sequence[int] = (64, 16), real_lines: Sequence[int] = REAL_LINES,
                       seed: int = 0, holdout_every: int = 5,
-                      names: Iterable[str] | None = None) -> list[ValidationScene]:
+                      names: Iterable[str] | None = None, noise: str = NOISE
+                      ) -> list[ValidationScene]:
     """A split's validation scenes (see the module docstring).
 
     Args:
@@ -294,6 +302,9 @@ def validation_scenes(root: str | Path | None = None, *, split: str = "tune",
             1``... (0 = the highest) are held out as the ground truth.
         names: the scenes of the split to load (all by default): full names
             (``"eth3d/terrace_2s@16"``), or a scene's name without ``@`` for all its versions.
+        noise: the error model of the simulated Lidars: :data:`NOISE` (the protocol's), or
+            another :data:`lsn.data.noise.NOISE_PRESETS` name (the family a learned merge is
+            chosen over, :data:`lsn.data.noise.ERROR_MODELS`); real scans are as they are.
 
     Returns:
         The scenes, in the order of :func:`scene_names`.
@@ -304,7 +315,10 @@ def validation_scenes(root: str | Path | None = None, *, split: str = "tune",
         raise InputError(f"seed: expected a non-negative integer, got {seed}")
     if int(holdout_every) < 2:
         raise InputError(f"holdout_every: expected an integer >= 2, got {holdout_every}")
-    chosen = scene_names(split=split, lines=lines, real_lines=real_lines)
+    if noise not in NOISE_PRESETS:
+        raise InputError(f"noise: expected a Lidar noise preset ({', '.join(NOISE_PRESETS.names())}"
+                         f"), got {noise!r}")
+    chosen = scene_names(split=split, lines=lines, real_lines=real_lines, noise=noise)
     if names is not None:
         wanted = set(names)
         unknown = sorted(n for n in wanted if n not in chosen
@@ -338,10 +352,10 @@ def validation_scenes(root: str | Path | None = None, *, split: str = "tune",
         gt_noc = sample["gt_noc_left"][0].numpy() if "gt_noc_left" in sample else None
         left, right = to_uint8(sample["left"], "left"), to_uint8(sample["right"], "right")
         for n in lines:
-            name = f"{base}@{n}"
+            name = _simulated_name(base, n, noise)
             if name not in chosen:
                 continue
-            lidar, wrong = simulate_lidar_map(gt, calibration, NOISE,
+            lidar, wrong = simulate_lidar_map(gt, calibration, noise,
                                               np.random.default_rng(scene_seed(seed, name)),
                                               lines=n,
                                               rig=np.random.default_rng(rig_seed(seed, base)))

@@ -3,9 +3,10 @@
 A probability p that "this pixel is within 3 px" is calibrated when, of the pixels given p,
 a share p is (Zadrozny, Elkan, KDD 2002; Guo et al., "On Calibration of Modern Neural
 Networks", ICML 2017). :func:`isotonic` fits the monotone map from a model's raw p to the
-share right (pool-adjacent-violators: the least-squares non-decreasing step function), on
-pixels the model did not train on (:func:`lsn.merging.fit.leave_one_scene_out`'s held-out
-scenes), and keeps it as at most ``knots`` points; :func:`apply` reads it by linear
+share right (pool-adjacent-violators, :func:`scipy.optimize.isotonic_regression`: the least-squares
+non-decreasing step function, tied probabilities pooled), on pixels the model did not train
+on (:func:`lsn.merging.fit.leave_one_group_out`'s held-out groups), and keeps it as at most
+``knots`` points; :func:`apply` reads it by linear
 interpolation. A :class:`Table` maps each source a merge took (the network, the classical
 matcher, its fill) to its own curve: a merge that picks the likelier of two estimates takes
 the larger of two noisy probabilities, which is over-confident by construction, and the rule
@@ -17,6 +18,7 @@ from __future__ import annotations
 from typing import Mapping
 
 import numpy as np
+from scipy.optimize import isotonic_regression
 
 from lsn.errors import InputError
 
@@ -35,7 +37,8 @@ Table = Mapping[str, Curve]
 
 def isotonic(p: np.ndarray, right: np.ndarray, knots: int = KNOTS) -> Curve:
     """The non-decreasing least-squares fit of ``right`` (0/1) on ``p`` (pool adjacent
-    violators), kept at ``knots`` quantiles of ``p``.
+    violators over the distinct values of ``p``, each the mean of its pixels), kept at
+    ``knots`` of those values, evenly spaced by rank.
 
     Args:
         p: (N,) raw probabilities in [0, 1].
@@ -51,22 +54,14 @@ def isotonic(p: np.ndarray, right: np.ndarray, knots: int = KNOTS) -> Curve:
     if p.shape != right.shape or p.size == 0:
         raise InputError(f"p, right: expected two equal non-empty (N,) arrays, got "
                          f"{p.shape} and {right.shape}")
-    order = np.argsort(p, kind="stable")
-    p, right = p[order], right[order]
-    # pool adjacent violators on blocks (value, weight, end index)
-    values, weights, ends = [], [], []
-    for i, r in enumerate(right):
-        values.append(r)
-        weights.append(1.0)
-        ends.append(i)
-        while len(values) > 1 and values[-2] > values[-1]:
-            w = weights[-2] + weights[-1]
-            values[-2] = (values[-2] * weights[-2] + values[-1] * weights[-1]) / w
-            weights[-2], ends[-2] = w, ends[-1]
-            del values[-1], weights[-1], ends[-1]
-    fitted = np.repeat(values, np.diff(np.concatenate([[-1], ends])))
-    pick = np.unique(np.linspace(0, p.size - 1, knots).round().astype(int))
-    return p[pick].tolist(), fitted[pick].tolist()
+    # ties pooled first (a step function of p cannot tell tied pixels apart: their fit is
+    # their mean, whatever their order), then SciPy's pool-adjacent-violators on the unique
+    # values weighted by their counts
+    levels, inverse, counts = np.unique(p, return_inverse=True, return_counts=True)
+    means = np.bincount(inverse, weights=right) / counts
+    fitted = isotonic_regression(means, weights=counts.astype(np.float64)).x
+    pick = np.unique(np.linspace(0, levels.size - 1, knots).round().astype(int))
+    return levels[pick].tolist(), fitted[pick].tolist()
 
 
 def apply(p: np.ndarray, curve: Curve) -> np.ndarray:

@@ -45,7 +45,8 @@ from lsn.config.registries import MERGES
 from lsn.config.spec import Spec, validate
 from lsn.errors import InputError
 from lsn.merging.base import CLASSICAL, FILL, WINDOW, Merged, grey_image, matching_cost
-from lsn.merging.learned import rule_confidence
+from lsn.merging.evidence import evidence
+from lsn.merging.merge_model import shipped
 
 MIN_CONFIDENCE = 0.0
 """Least classical confidence taken (0: every pixel the left-right check kept)."""
@@ -171,7 +172,7 @@ class ConfidenceMerge:
                  lidar: np.ndarray | None = None, score: bool = False) -> Merged:
         """``score``: also give the merge's ``confidence``, the probability that what each
         pixel took is within 3 px, by the shipped learned merge's network through the rule's
-        calibration (:func:`lsn.merging.learned.rule_confidence`; it reads ``lidar``, which
+        calibration (:func:`rule_confidence`; it reads ``lidar``, which
         the rule itself does not); None without a classical result (nothing was merged)."""
         merged = confidence_merge(network, classical, left, right,
                                   min_confidence=self.min_confidence, window=self.window,
@@ -184,3 +185,14 @@ class ConfidenceMerge:
             merged.confidence = rule_confidence(network, classical, left, right,
                                                 network_confidence, lidar, merged.source)
         return merged
+
+
+def rule_confidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarray,
+                    right: np.ndarray, network_confidence: np.ndarray,
+                    lidar: np.ndarray | None, source: np.ndarray) -> np.ndarray:
+    """(H, W) the probability that what the rule took (``source``) is within 3 px: the
+    shipped :class:`~lsn.merging.merge_model.MergeModel` through the rule's calibration
+    (arguments as :func:`~lsn.merging.evidence.evidence`'s)."""
+    model = shipped()
+    features, _ = evidence(network, classical, left, right, network_confidence, lidar)
+    return model.confidence(model.probabilities(features), source, "rule")

@@ -1,9 +1,19 @@
 """Per-pixel evidence for a merge: what the network and the classical matcher already produce.
 
-Every array is (H, W), disparities in px of that size. :func:`evidence` stacks
-:data:`FEATURES` into (H, W, F) float32, each on a fixed scale (so that the same weights read
-any image size): disparities / 100 px, gaps / 10 px (clipped at 5), costs as they come
-(grey levels 0-255 averaged over a 7 x 7 window, clipped at 64, / 16).
+Every array is (H, W), disparities in px of that size. The network's estimate competes with
+the *other* candidate: the classical disparity where the matcher's left-right check kept it,
+its background fill (:func:`lsn.classical.fill.fill_holes`) where not. :func:`evidence` stacks
+:data:`FEATURES` into (H, W, F) float32, each on a scale that carries across rigs, image sizes
+and exposures (issue 37: the merge is chosen on driving frames, indoor scenes and a family of
+simulated Lidars together):
+
+- disparities as a share of the image's width (a resized pair keeps them), gaps in px / 10
+  (the 3 px rule is in px) and relative to the disparity (the 5% of KITTI's rule), clipped;
+- photometric costs and the image gradient divided by their image's own median / mean (an
+  exposure or a camera's gain changes neither);
+- the Lidar near the pixel: the distance to the nearest point (px / 10, reach 10 px) and each
+  candidate's gap to it; whether the pixel lies above the scan's first row in its column (the
+  top of a driving image has no Lidar); the pixel's row as a share of the height.
 """
 
 from __future__ import annotations
@@ -15,65 +25,89 @@ from lsn.classical.base import ClassicalDisparity
 from lsn.classical.fill import fill_holes
 from lsn.merging.base import grey_image, matching_cost
 
-FEATURES = ("network", "classical", "classical valid", "gap", "network confidence",
-            "classical confidence", "network cost", "classical cost", "cost gap",
-            "image gradient", "network roughness", "fill gap", "fill cost", "fill cost gap",
-            "lidar distance", "lidar gap network", "lidar gap classical", "lidar gap fill")
-"""The evidence's channels, in order."""
+FEATURES = ("network", "other", "classical valid", "gap", "relative gap",
+            "network confidence", "classical confidence", "network cost", "other cost",
+            "cost gap", "image gradient", "network roughness", "other roughness",
+            "lidar distance", "lidar gap network", "lidar gap other",
+            "lidar relative gap network", "lidar relative gap other", "above the lidar", "row")
+"""The evidence's channels, in order ("other": the classical disparity where valid, its fill
+where not)."""
 
 LIDAR_REACH = 10.0
 """px: a Lidar point farther than this from a pixel says nothing about it."""
 
 
-def _gap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.clip(np.abs(a - b) / 10.0, 0.0, 5.0)
+def _clip(value: np.ndarray, low: float, high: float) -> np.ndarray:
+    return np.clip(np.nan_to_num(value, nan=high, posinf=high, neginf=low), low, high)
 
 
-def _cost(value: np.ndarray) -> np.ndarray:
-    return np.clip(np.nan_to_num(value, nan=64.0, posinf=64.0), 0.0, 64.0) / 16.0
+def _roughness(disparity: np.ndarray, size: int = 5) -> np.ndarray:
+    """The local standard deviation of a map in a ``size x size`` window, px."""
+    mean = ndimage.uniform_filter(disparity, size)
+    return np.sqrt(np.maximum(ndimage.uniform_filter(disparity * disparity, size) - mean ** 2,
+                              0.0))
+
+
+def _lidar_channels(lidar: np.ndarray | None, network: np.ndarray, other: np.ndarray
+                    ) -> list[np.ndarray]:
+    """distance, gaps (px / 10 and relative) of both candidates, above the scan, (H, W) each."""
+    shape = network.shape
+    if lidar is None or not (lidar > 0).any():
+        return [np.ones(shape), np.full(shape, 5.0), np.full(shape, 5.0), np.ones(shape),
+                np.ones(shape), np.ones(shape)]
+    distance, index = ndimage.distance_transform_edt(lidar <= 0, return_indices=True)
+    nearest = lidar[index[0], index[1]]
+    far = distance > LIDAR_REACH
+    out = [np.minimum(distance, LIDAR_REACH) / LIDAR_REACH]
+    for scale, top in ((10.0, 5.0), (None, 1.0)):
+        for candidate in (network, other):
+            gap = np.abs(nearest - candidate)
+            gap = gap / 10.0 if scale else gap / np.maximum(nearest, 1.0)
+            out.append(np.where(far, top, _clip(gap, 0.0, top)))
+    has = lidar > 0
+    height = shape[0]
+    first = np.where(has.any(0), has.argmax(0), height)  # the scan's first row per column
+    out.append(_clip((first[None, :] - np.arange(height)[:, None]) / height, -1.0, 1.0))
+    return out
 
 
 def evidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarray,
              right: np.ndarray, network_confidence: np.ndarray,
              lidar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(features, fill)``: the (H, W, F) evidence of :data:`FEATURES` and the classical
-    map's background fill (:func:`lsn.classical.fill.fill_holes`, the third candidate).
+    map's background fill (:func:`lsn.classical.fill.fill_holes`, the candidate in the
+    matcher's holes).
 
     Args:
         network: (H, W) the network's disparity, px.
         classical: the matcher's result at that size.
         left, right: the pair at that size, uint8 (H, W, 3) or (H, W).
         network_confidence: (H, W) c_net in [0, 1].
-        lidar: (H, W) the (cleaned) Lidar, px, 0 = no point; None: none.
+        lidar: (H, W) the (checked) Lidar, px, 0 = no point; None: none.
     """
     shape = network.shape
+    height, width = shape
     grey = [grey_image(x, n, shape) for x, n in ((left, "left"), (right, "right"))]
     valid = np.asarray(classical.valid, bool)
     d_cls = np.where(valid, classical.disparity, 0.0).astype(np.float32)
     fill = fill_holes(d_cls) if valid.any() else network.copy()
-    cost_net = _cost(matching_cost(*grey, network))
-    cost_cls = np.where(valid, _cost(matching_cost(*grey, np.where(valid, d_cls, network))), 4.0)
-    gradient = np.hypot(ndimage.sobel(grey[0], 1), ndimage.sobel(grey[0], 0)) / 255.0
-    roughness = np.sqrt(np.maximum(ndimage.uniform_filter(network * network, 5)
-                                   - ndimage.uniform_filter(network, 5) ** 2, 0.0)) / 10.0
-    if lidar is not None and (lidar > 0).any():
-        distance, index = ndimage.distance_transform_edt(lidar <= 0, return_indices=True)
-        nearest = lidar[index[0], index[1]]
-        far = distance > LIDAR_REACH
-        lidar_net = np.where(far, 5.0, _gap(nearest, network))
-        lidar_cls = np.where(far | ~valid, 5.0, _gap(nearest, d_cls))
-        lidar_fill = np.where(far, 5.0, _gap(nearest, fill))
-        distance = np.minimum(distance, LIDAR_REACH) / LIDAR_REACH
-    else:
-        distance, lidar_net, lidar_cls, lidar_fill = (np.full(shape, v, np.float32)
-                                                      for v in (1.0, 5.0, 5.0, 5.0))
-    cost_fill = _cost(matching_cost(*grey, fill))
-    channels = [network / 100.0, d_cls / 100.0, valid, np.where(valid, _gap(network, d_cls), 5.0),
-                network_confidence, np.where(valid, classical.confidence, 0.0), cost_net,
-                cost_cls, np.clip(cost_cls - cost_net, -4.0, 4.0), np.minimum(gradient, 4.0),
-                np.minimum(roughness, 5.0), _gap(fill, network), cost_fill,
-                np.clip(cost_fill - cost_net, -4.0, 4.0), distance, lidar_net, lidar_cls,
-                lidar_fill]
+    other = np.where(valid, d_cls, fill).astype(np.float32)
+    cost_net = matching_cost(*grey, network)
+    cost_other = matching_cost(*grey, other)
+    finite = cost_net[np.isfinite(cost_net)]
+    scale = (float(np.median(finite)) if finite.size else 1.0) + 1e-3
+    cost_net, cost_other = _clip(cost_net / scale, 0.0, 8.0), _clip(cost_other / scale, 0.0, 8.0)
+    gradient = np.hypot(ndimage.sobel(grey[0], 1), ndimage.sobel(grey[0], 0))
+    gradient = _clip(gradient / (float(gradient.mean()) + 1e-3), 0.0, 8.0)
+    gap = np.abs(network - other)
+    channels = [network / width, other / width, valid, _clip(gap / 10.0, 0.0, 5.0),
+                _clip(gap / np.maximum(network, 1.0), 0.0, 2.0), network_confidence,
+                np.where(valid, classical.confidence, 0.0), cost_net, cost_other,
+                _clip(cost_other - cost_net, -8.0, 8.0), gradient,
+                _clip(_roughness(network) / 10.0, 0.0, 5.0),
+                _clip(_roughness(other) / 10.0, 0.0, 5.0),
+                *_lidar_channels(lidar, network, other),
+                np.broadcast_to(np.arange(height, dtype=np.float32)[:, None] / height, shape)]
     assert len(channels) == len(FEATURES)
     out = np.empty(shape + (len(FEATURES),), np.float32)
     for index, channel in enumerate(channels):

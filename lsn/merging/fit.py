@@ -3,11 +3,12 @@
 :func:`scene_maps` runs :func:`lsn.fuse` once on a scene (the rule's merge, every detail kept)
 and keeps what a merge sees and the truth; :func:`samples` draws pixels of those maps with
 their labels ("the network is within 3 px", "the classical matcher is", "its fill is");
-:func:`train` fits a :class:`~lsn.merging.learned.MergeNet` to them (full-batch Adam, binary
+:func:`train` fits a :class:`~lsn.merging.merge_model.MergeNet` to them (full-batch Adam, binary
 cross-entropy, the classical label only where the matcher has a value);
-:func:`leave_one_scene_out` trains once per scene on the others and judges that scene, so that
-no scene judges a model it trained, and keeps the held-out probabilities of what each merge
-took, from which :func:`calibration` fits the curves of :mod:`lsn.merging.calibration`.
+:func:`leave_one_group_out` trains once per held-out group (:func:`folds`: a drive, a scene,
+a simulated Lidar error model) on the others and judges that group, so that no group judges a
+model it trained, and keeps the held-out probabilities of what each merge took, from which
+:func:`calibration` fits the curves of :mod:`lsn.merging.calibration`.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from lsn.classical.base import ClassicalDisparity
 from lsn.merging.base import Merged
 from lsn.merging.calibration import WITHIN, Table, isotonic
 from lsn.merging.evidence import FEATURES, evidence
-from lsn.merging.learned import SOURCES, MergeModel, MergeNet, choose
+from lsn.merging.merge_model import SOURCES, MergeModel, MergeNet, choose
 from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from lsn.config.registries import MERGES
 from lsn.pipeline.fusion import GUIDE_LIDAR, MERGE, checked_lidar
@@ -54,6 +55,9 @@ class SceneMaps:
     gt: np.ndarray      # 0 = unknown
     features: np.ndarray | None = None  # (H, W, F)
     fill: np.ndarray | None = None
+    max_disparity: float | None = None  # the range lsn.fuse chose, px
+    group: str | None = None            # what a leave-one-out holds out together
+    objects: np.ndarray | None = None   # KITTI's object map, where the scene has one
 
     def __post_init__(self) -> None:
         if self.features is None:
@@ -84,8 +88,10 @@ def scene_maps(scene: Any, **fuse_options: Any) -> SceneMaps:
     import lsn
 
     fuse_options.setdefault("merge", _unscored_rule)
-    result = lsn.fuse(scene.left, scene.right, scene.lidar_left, return_details=True,
-                      progress=False, **fuse_options)
+    lidar = scene.lidar_input() if hasattr(scene, "lidar_input") else {
+        "lidar_left": scene.lidar_left}
+    result = lsn.fuse(scene.left, scene.right, **lidar, return_details=True, progress=False,
+                      **fuse_options)
     lidar = result.lidar_left  # as lsn.fuse hands it to its merge: the Lidar that guided
     if lidar is not None and fuse_options.get("guide_lidar", GUIDE_LIDAR) == "checked":
         lidar = checked_lidar(scene.left, scene.right, result.range.max_disparity, lidar)
@@ -96,7 +102,10 @@ def scene_maps(scene: Any, **fuse_options: Any) -> SceneMaps:
                 (sure, CLASSICAL_WEIGHT))
     return SceneMaps(scene.name, scene.name.partition("@")[0], result.network,
                      result.network_confidence, result.classical, scene.left, scene.right,
-                     lidar, result.disparity, result.source, old, np.maximum(gt, 0.0))
+                     lidar, result.disparity, result.source, old, np.maximum(gt, 0.0),
+                     max_disparity=float(result.range.max_disparity),
+                     group=getattr(scene, "group", scene.name.partition("@")[0]),
+                     objects=getattr(scene, "objects", None))
 
 
 def cached(cache: str | Path, key: str, make: Callable[[], SceneMaps]) -> SceneMaps:
@@ -152,33 +161,40 @@ def rights(m: SceneMaps) -> np.ndarray:
 def samples(maps: Sequence[SceneMaps], pixels: int = 20000, seed: int = 0
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(x, labels, mask)``: up to ``pixels`` judged pixels of each version, (N, F) evidence,
-    (N, 3) labels (each of :data:`SOURCES` within 3 px) and (N, 3) which labels count (the
-    classical one only where the matcher has a value)."""
+    (N, 4) labels of :data:`~lsn.merging.merge_model.OUTPUTS` (each of :data:`SOURCES` within 3
+    px; the network within 3 px where the other candidate is not) and (N, 4) which labels
+    count (the classical one only where the matcher has a value, the choice only where
+    exactly one of the network and the other candidate is within 3 px)."""
     rng = np.random.default_rng(seed)
     xs, ys, ms = [], [], []
     for m in maps:
         judged = np.flatnonzero(m.gt.ravel() > 0)
         pick = rng.choice(judged, min(pixels, judged.size), replace=False)
         valid = m.classical.valid.ravel()[pick]
+        right = rights(m).reshape(-1, len(SOURCES))[pick]
+        other = np.where(valid, right[:, 1], right[:, 2])
         xs.append(m.features.reshape(-1, len(FEATURES))[pick])
-        ys.append(rights(m).reshape(-1, len(SOURCES))[pick])
-        ms.append(np.stack([np.ones_like(valid), valid, np.ones_like(valid)], 1))
+        ys.append(np.concatenate([right, right[:, :1]], 1))
+        ms.append(np.stack([np.ones_like(valid), valid, np.ones_like(valid),
+                            right[:, 0] != other], 1))
     return tuple(torch.from_numpy(np.concatenate(v).astype(np.float32)) for v in (xs, ys, ms))
 
 
 def train(x: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor, *, hidden: int = 32,
           steps: int = 300, lr: float = 1e-2, seed: int = 0) -> MergeNet:
     """A :class:`MergeNet` fitted to the samples of :func:`samples` (standardised by their
-    own mean and spread)."""
+    own mean and spread): full-batch Adam on the binary cross-entropy of each output over the
+    samples where it counts, the outputs weighted alike."""
     with seeded(seed):
-        net = MergeNet(x.shape[1], hidden)
+        net = MergeNet(x.shape[1], hidden, labels.shape[1])
     net.mean.copy_(x.mean(0))
     net.std.copy_(x.std(0).clamp_min(1e-3))
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     loss_fn = torch.nn.BCEWithLogitsLoss(reduction="none")
+    counts = mask.sum(0).clamp_min(1.0)
     for _ in range(steps):
         optimiser.zero_grad()
-        loss = (loss_fn(net(x), labels) * mask).sum() / mask.sum()
+        loss = ((loss_fn(net(x), labels) * mask).sum(0) / counts).mean()
         loss.backward()
         optimiser.step()
     return net.eval()
@@ -203,44 +219,96 @@ def oracle(network: np.ndarray, classical: ClassicalDisparity | None, gt: np.nda
 
 def oracle3(m: SceneMaps) -> np.ndarray:
     """The per-pixel best of the three candidates (the network, the classical disparity where
-    valid, its fill where not): the ceiling of :func:`~lsn.merging.learned.choose`."""
+    valid, its fill where not): the ceiling of :func:`~lsn.merging.merge_model.choose`."""
     error = np.abs(candidates(m) - m.gt[..., None])
     error[..., 1][~m.classical.valid] = np.inf
     error[..., 2][m.classical.valid] = np.inf
     return np.take_along_axis(candidates(m), error.argmin(-1)[..., None], -1)[..., 0]
 
 
+def d1(pred: np.ndarray, gt: np.ndarray) -> float:
+    """KITTI's D1: share of the judged pixels (``gt > 0``) off by more than 3 px and 5%."""
+    judged = gt > 0
+    error = np.abs(pred - gt)[judged]
+    return (float(((error > WITHIN) & (error > 0.05 * gt[judged])).mean()) if judged.any()
+            else float("nan"))
+
+
+def error_model(name: str) -> str:
+    """The Lidar error model of a version's name: the preset after ``~``
+    (``cones@64~scanner-outliers``), ``"scanner"`` (the protocol's, no ``~``), or ``"real"``
+    (a real scan: ``@holdout``, ``@scan``)."""
+    version = name.partition("@")[2].partition("#")[0]
+    if version.startswith(("holdout", "scan")):
+        return "real"
+    return version.partition("~")[2] or "scanner"
+
+
+Fold = tuple[str, str, Callable[[SceneMaps], bool]]
+"""``(kind, name, held out?)``: ``"drive"``, ``"scene"`` or ``"error model"``."""
+
+
+def folds(maps: Sequence[SceneMaps]) -> list[Fold]:
+    """The held-out groups a learned merge is chosen by (issue 37): each drive of the driving
+    frames with real scans (their frames are near-copies), each other scene (all its
+    versions), and each simulated Lidar error model (its versions of every scene; real scans
+    stay in training)."""
+    out: list[Fold] = []
+    groups = dict.fromkeys(m.group or m.scene for m in maps)
+    for group in groups:
+        kind = "drive" if group.startswith("kitti2015_scans/") else "scene"
+        out.append((kind, group, lambda m, g=group: (m.group or m.scene) == g))
+    for model in dict.fromkeys(error_model(m.name) for m in maps):
+        if model != "real":
+            out.append(("error model", model, lambda m, e=model: error_model(m.name) == e))
+    return out
+
+
 @dataclass
 class HeldOut:
-    """What :func:`leave_one_scene_out` found: ``rows`` (version -> {"rule", "learned",
-    "oracle", "oracle3"}: bad-3) and ``taken`` (merge -> source -> (raw p, right) of judged
-    pixels, each version's scored by the model that did not train on its scene)."""
+    """What :func:`leave_one_group_out` found: ``rows`` (``kind/group`` -> version ->
+    {"rule", "learned", "oracle", "oracle3", "network"}: bad-3, and the same with ``" d1"``:
+    KITTI's D1) and ``taken`` (merge -> source -> (raw p, right) of judged pixels, each
+    version's scored by the model that did not train on its drive or scene)."""
 
-    rows: dict[str, dict[str, float]]
+    rows: dict[str, dict[str, dict[str, float]]]
     taken: dict[str, dict[str, tuple[list[np.ndarray], list[np.ndarray]]]]
 
 
-def leave_one_scene_out(maps: Sequence[SceneMaps], pixels: int = 20000,
-                        extra: Sequence[SceneMaps] = (), **train_options: Any) -> HeldOut:
-    """The learned merge trained on every other scene of ``maps`` and on ``extra`` (training
-    frames, never judged; all versions of the scene left out together; ``pixels`` samples of
-    each version), judged on each scene, with the rule beside it (:class:`HeldOut`)."""
-    rows: dict[str, dict[str, float]] = {}
+def leave_one_group_out(maps: Sequence[SceneMaps], pixels: int = 20000,
+                        extra: Sequence[SceneMaps] = (), *, kinds: Sequence[str] = (
+                            "drive", "scene", "error model"), margins: Sequence[float] = (),
+                        **train_options: Any) -> HeldOut:
+    """The learned merge trained without each fold of :func:`folds` (and on ``extra``:
+    training frames, never judged; ``pixels`` samples of each version), judged on the fold,
+    with the rule beside it (:class:`HeldOut`; the calibration pixels from the drive and
+    scene folds, where each version is held out once); each of ``margins`` adds the learned
+    choice overruling the rule only where it is that sure (``"learned@0.2"``)."""
+    rows: dict[str, dict[str, dict[str, float]]] = {}
     taken = {merge: {s: ([], []) for s in SOURCES} for merge in ("rule", "learned")}
     rng = np.random.default_rng(0)
-    for scene in dict.fromkeys(m.scene for m in maps):
-        kept = [m for m in maps if m.scene != scene] + list(extra)
+    for kind, group, held in folds(maps):
+        if kind not in kinds:
+            continue
+        kept = [m for m in maps if not held(m)] + list(extra)
         model = MergeModel(train(*samples(kept, pixels), **train_options))
-        for m in (m for m in maps if m.scene == scene):
+        judged_rows = rows.setdefault(f"{kind}/{group}", {})
+        for m in (m for m in maps if held(m)):
             p = model.probabilities(m.features)
             learned = choose(m.network, m.classical, m.fill, p)
-            rows[m.name] = {"rule": bad3(m.rule, m.gt), "learned": bad3(learned.disparity, m.gt),
-                            "oracle": bad3(oracle(m.network, m.classical, m.gt), m.gt),
-                            "oracle3": bad3(oracle3(m), m.gt)}
+            maps_of = {"rule": m.rule, "learned": learned.disparity, "network": m.network,
+                       "oracle": oracle(m.network, m.classical, m.gt), "oracle3": oracle3(m),
+                       **{f"learned@{margin:g}": choose(m.network, m.classical, m.fill, p,
+                                                        rule=m.source, margin=margin).disparity
+                          for margin in margins}}
+            judged_rows[m.name] = {**{k: bad3(v, m.gt) for k, v in maps_of.items()},
+                                   **{f"{k} d1": d1(v, m.gt) for k, v in maps_of.items()}}
+            if kind == "error model":
+                continue
             judged = np.flatnonzero(m.gt.ravel() > 0)
             pick = rng.choice(judged, min(pixels, judged.size), replace=False)
             right = rights(m).reshape(-1, len(SOURCES))[pick]
-            flat_p = p.reshape(-1, len(SOURCES))[pick]
+            flat_p = p.reshape(-1, p.shape[-1])[pick]
             for merge, source in (("rule", m.source), ("learned", learned.source)):
                 source = source.ravel()[pick]
                 for index, name in enumerate(SOURCES):

@@ -59,9 +59,14 @@ LR = 1e-4
 pair for a few steps, a tenth of the paper's training rate (1e-3 made the shipped weights
 worse on the demo pair, see docs/weights.md)."""
 
-MERGE = "confidence"
-"""The merge :func:`fuse` uses by default (:data:`lsn.MERGES`): the hand-written rule of
-:mod:`lsn.merging.confidence_merge`."""
+MERGE = "learned"
+"""The merge :func:`fuse` uses by default (:data:`lsn.MERGES`): the learned merge
+(:mod:`lsn.merging.learned`), which keeps the hand-written rule's choice
+(:mod:`lsn.merging.confidence_merge`, ``merge="confidence"``) but where its model is sure
+(more than 0.45 from one half). Chosen on the tune split, leave-one-group-out over its 4
+drives, 10 other scenes and 6 simulated Lidar error models (``docs/accuracy.md``, issue 37):
+better than the rule overall and worse on none of the 20 groups (the choice alone, or a
+smaller margin, gained more on the drives but lost on some indoor scenes)."""
 
 CLASSICAL_MATCHER = "census-sgm"
 """The classical matcher :func:`fuse` merges with by default (:mod:`lsn.classical`): census +
@@ -99,9 +104,9 @@ class FuseResult:
             (:mod:`lsn.merging.calibration`): the merge's own (``Merged.confidence``; a
             merge whose ``takes_score`` is True is asked for it with ``score=True``): the
             learned merge's, or for the rule (the default) that of the estimate it took by
-            the shipped :class:`~lsn.merging.learned.MergeModel` through the rule's
-            calibration (:func:`~lsn.merging.learned.rule_confidence`); with no classical
-            matcher (``classical=None``), or a merge that gives none,
+            the shipped :class:`~lsn.merging.merge_model.MergeModel` through the rule's
+            calibration (:func:`~lsn.merging.confidence_merge.rule_confidence`); with no
+            classical matcher (``classical=None``), or a merge that gives none,
             :mod:`lsn.pipeline.confidence`'s blend of the network's spread and the kept
             Lidar points' and the classical matcher's agreement (not a calibrated
             probability).

@@ -72,3 +72,36 @@ def test_before_and_after_pairs_the_same_scenes_and_seeds():
     # noc: scene a only, 0.3 -> 0.15; all: (0.3 + 0.1) / 2 -> (0.15 + 0.05) / 2
     assert cells[1:4] == ["0.3000", "0.1500", "0.50 [0.50, 0.50]x"]
     assert cells[4:7] == ["0.2000", "0.1000", "0.50 [0.50, 0.50]x |"]
+
+
+def test_the_papers_table_1_side_by_side():
+    bench = load_bench()
+
+    def figures(d1, cars):
+        out = {"all": {k: d1 for k in ("bad2", "bad3", "d1", "epe", "abs_rel", "d1_2", "d1_5",
+                                       "delta1")},
+               "noc": None, "cars": {"d1": cars}, "elsewhere": {"d1": d1 / 2}, "seconds": 1.0}
+        return out
+
+    records = []
+    for i, (drive, fuse, best) in enumerate([("a", 0.02, 0.04), ("a", 0.03, 0.05),
+                                             ("b", 0.01, 0.02)]):
+        rows = {row: figures(best * (2 if row != "SGBM" else 1), 0.1)
+                for row in bench.CLASSICAL_ROWS}
+        rows["lsn.fuse"] = figures(fuse, 0.05)
+        lidar = {"abs_rel": 0.05, "d1_2": 0.06, "d1": 0.045, "d1_5": 0.04, "delta1": 0.96}
+        rows["lsn.fuse"]["lidar"] = {"lidar": lidar, "fuse": lidar, "density": 0.07}
+        records.append({"scene": f"kitti2015_scans/{i}", "version": f"kitti2015_scans/{i}@scan",
+                        "seed": None, "rows": rows, "group": f"kitti2015_scans/{drive}"})
+    records.append({**records[0], "version": "kitti2015_scans/0@scan16"})  # not in Table 1
+    text = bench.paper_table(records, draws=200)
+    assert text.startswith("3 frames of 2 drives") and "best classical row (SGBM)" in text
+    line = next(x for x in text.splitlines() if x.startswith("| lsn.fuse |"))
+    cells = line.split(" | ")
+    assert cells[3].startswith("0.0200 [")  # > 3 px: the mean of the three frames
+    assert cells[7] == "0.0500"  # D1 on cars
+    # the ratio to the best classical row, SGBM here: mean 0.02 against 0.0367
+    assert cells[9].startswith(f"{0.02 / (0.11 / 3):.2f} [")  # means over frames
+    assert "| input Lidar, at its own pixels | 0.0500 | 0.0600 | 0.0450 |" in text
+    assert "| LidarStereoNet, stereo + Lidar | 0.0350 | 0.0287 | 0.0198 |" in text
+    assert bench.paper_table(records[:0] + [{**records[0], "group": None}]) == ""

@@ -9,8 +9,8 @@ from lidar_scene import TOL, H, W, assert_labels_are_the_truth, camera, scene_ma
 from lsn.data.kitti_constants import KITTI_LIDAR_OFFSET
 from lsn.data.lidar_beams import random_pattern, sample_lidar
 from lsn.data.lidar_errors import misalign
-from lsn.data.noise import (NOISE_PRESETS, LidarNoiseSpec, lidar_maps, lidar_noise_spec,
-                            simulate_lidar, simulate_lidar_map)
+from lsn.data.noise import (ERROR_MODELS, NOISE_PRESETS, LidarNoiseSpec, lidar_maps,
+                            lidar_noise_spec, simulate_lidar, simulate_lidar_map)
 from lsn.config.spec import SpecError
 
 
@@ -102,7 +102,18 @@ def test_simulate_lidar_map_is_the_left_map_of_a_simulation(truth):
 # -- the spec ------------------------------------------------------------------------------------
 def test_presets_and_spec_errors():
     assert NOISE_PRESETS.names() == ["clean", "kitti-like", "realistic", "scanner",
+                                    "scanner-edges", "scanner-misaligned", "scanner-outliers",
                                     "synthia"]
+    # the scanner's variants (the error-model family of the learned merge) differ from it in
+    # the one group their name says
+    base = lidar_noise_spec("scanner").model_dump()
+    for name, group in (("scanner-outliers", "outliers"), ("scanner-misaligned", "misalignment"),
+                        ("scanner-edges", "mixed_pixels")):
+        variant = lidar_noise_spec(name).model_dump()
+        assert variant[group] != base[group]
+        assert {k for k in base if variant[k] != base[k]} <= {group, "range_noise"}, name
+    assert lidar_noise_spec("scanner-outliers").outliers.fraction == 0.15
+    assert set(ERROR_MODELS) <= set(NOISE_PRESETS.names()) and "kitti-like" not in ERROR_MODELS
     assert lidar_noise_spec("clean") == LidarNoiseSpec()
     assert lidar_noise_spec({"gaussian": {"sigma": 1.0}}).gaussian.sigma == 1.0
     synthia = lidar_noise_spec("synthia")

@@ -214,6 +214,21 @@ def test_reproducible_seeds_per_scene(scenes):
     assert [s.name for s in only] == ["eth3d/terrace_2s@32"] and only[0].lines == 32
 
 
+@needs_data
+def test_another_error_model_names_its_scenes():
+    names = scene_names(noise="scanner-outliers")
+    assert names[0] == "middlebury2001/venus@64~scanner-outliers"
+    assert "kitti_object/000000@holdout" in names  # real scans are as they are
+    outliers = validation_scenes(names=["middlebury2003/cones@64~scanner-outliers"],
+                                 noise="scanner-outliers")[0]
+    usual = validation_scenes(names=["middlebury2003/cones@64"])[0]
+    wrong = [s.lidar_wrong[s.lidar_left > 0].mean() for s in (outliers, usual)]
+    assert wrong[0] > wrong[1] + 0.02  # 15% outliers against 3%
+    assert split_of(outliers.name) == "tune"
+    with pytest.raises(ValueError, match="noise: expected a Lidar noise preset"):
+        validation_scenes(names=["middlebury2003/cones"], noise="scaner")
+
+
 def test_scene_names_and_seeds_are_stable():
     assert scene_names(lines=(8,))[:2] == ["middlebury2001/venus@8", "middlebury2003/cones@8"]
     names = scene_names()

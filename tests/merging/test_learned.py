@@ -11,7 +11,8 @@ from lsn.classical.base import ClassicalDisparity
 from lsn.merging.base import CLASSICAL, FILL, NETWORK
 from lsn.merging.evidence import FEATURES, LIDAR_REACH, evidence
 from lsn.merging.fit import bad3, train
-from lsn.merging.learned import LearnedMerge, MergeNet, choose
+from lsn.merging.learned import LearnedMerge
+from lsn.merging.merge_model import MergeNet, choose
 
 
 def classical(disparity, valid, confidence=0.5):
@@ -33,18 +34,50 @@ def test_evidence_against_brute_force():
     features, fill = evidence(network, found, left, right, np.full((12, 20), 0.8), lidar)
     assert features.shape == (12, 20, len(FEATURES)) and features.dtype == np.float32
     f = dict(zip(FEATURES, np.moveaxis(features, -1, 0)))
-    np.testing.assert_allclose(f["network"], 0.02)
-    np.testing.assert_allclose(f["gap"][valid], 0.5)       # |2 - 7| / 10
-    np.testing.assert_allclose(f["gap"][~valid], 5.0)      # no classical value: the cap
-    assert (f["classical valid"] == valid).all()
+    np.testing.assert_allclose(f["network"], 2.0 / 20)     # a share of the width
     np.testing.assert_array_equal(fill, 7.0)  # the background fill of a constant map
+    np.testing.assert_allclose(f["other"], 7.0 / 20)       # the classical value, or its fill
+    np.testing.assert_allclose(f["gap"], 0.5)              # |2 - 7| / 10
+    np.testing.assert_allclose(f["relative gap"], 2.0)     # 5 / 2, clipped at 2
+    assert (f["classical valid"] == valid).all()
+    np.testing.assert_allclose(f["classical confidence"], np.where(valid, 0.5, 0.0))
     # the Lidar channels: distance to the one point (capped at the reach), its gaps
     rows, cols = np.mgrid[:12, :20]
     distance = np.minimum(np.hypot(rows - 6, cols - 10), LIDAR_REACH) / LIDAR_REACH
     np.testing.assert_allclose(f["lidar distance"], distance, atol=1e-6)
     assert f["lidar gap network"][6, 10] == pytest.approx(0.3)     # |5 - 2| / 10
-    assert f["lidar gap classical"][6, 10] == pytest.approx(0.2)   # |5 - 7| / 10
+    assert f["lidar gap other"][6, 10] == pytest.approx(0.2)       # |5 - 7| / 10
+    assert f["lidar relative gap network"][6, 10] == pytest.approx(0.6)   # 3 / 5
+    assert f["lidar relative gap other"][6, 10] == pytest.approx(0.4)     # 2 / 5
     assert f["lidar gap network"][0, 0] == 5.0  # beyond the reach: nothing said
+    # above the scan's first row in its column (column 10's is row 6), as a share of the
+    # height; a column without a point is all above it
+    assert f["above the lidar"][0, 10] == pytest.approx(0.5)
+    assert f["above the lidar"][11, 10] == pytest.approx(-5 / 12)
+    np.testing.assert_allclose(f["above the lidar"][:, 0], (12 - np.arange(12)) / 12)
+    np.testing.assert_allclose(f["row"], rows / 12)
+    # costs relative to the image's own median: a brighter pair (x 2) gives the same
+    bright = evidence(network, found, left.astype(np.float32) * 2, right.astype(np.float32) * 2,
+                      np.full((12, 20), 0.8), lidar)[0]
+    for name in ("network cost", "other cost", "cost gap", "image gradient"):
+        i = FEATURES.index(name)
+        np.testing.assert_allclose(bright[..., i], features[..., i], rtol=1e-3, atol=1e-3)
+
+
+def test_choose_by_the_choice():
+    network = np.array([[1.0, 2.0, 3.0, 4.0]], np.float32)
+    found = classical(np.array([[10.0, 20.0, 0.0, 0.0]]), [[1, 1, 0, 0]])
+    fill = np.full((1, 4), 9.0, np.float32)
+    # heads (network, classical, fill) and the choice: take the network where above 1/2;
+    # else the classical value where valid, the fill where not
+    p = np.array([[[0.9, 0.2, 0.95, 0.8], [0.3, 0.8, 0.1, 0.4], [0.7, 0.9, 0.6, 0.6],
+                   [0.2, 0.9, 0.4, 0.1]]], np.float32)
+    out = choose(network, found, fill, p)
+    assert out.disparity.tolist() == [[1.0, 20.0, 3.0, 9.0]]
+    assert out.source.tolist() == [[NETWORK, CLASSICAL, NETWORK, FILL]]
+    np.testing.assert_allclose(out.confidence, [[0.9, 0.8, 0.7, 0.4]])  # the taken head's
+    assert choose(network, found, fill, p, fill_holes=True).disparity.tolist() == \
+        [[1.0, 20.0, 9.0, 9.0]]
 
 
 def test_choose_takes_the_likeliest_of_three():
@@ -94,9 +127,10 @@ def test_oracle3_and_rights_against_brute_force():
 def test_training_learns_which_estimate_is_right():
     gen = torch.Generator().manual_seed(0)
     x = torch.randn(4000, len(FEATURES), generator=gen)
-    labels = torch.stack([x[:, 0] > 0, x[:, 1] > 0.5, x[:, 2] < 0], 1).float()
+    labels = torch.stack([x[:, 0] > 0, x[:, 1] > 0.5, x[:, 2] < 0, x[:, 3] > x[:, 4]], 1).float()
     mask = torch.ones_like(labels)
     mask[::2, 1] = 0  # the classical label counts only where given
+    mask[1::3, 3] = 0  # the choice only where the candidates disagree
     net = train(x, labels, mask, steps=200)
     with torch.no_grad():
         right = ((net(x) > 0).float() == labels).float().mean(0)
@@ -128,5 +162,53 @@ def test_fuse_with_a_learned_merge_reports_its_probability(tmp_path):
     old = {k: v for k, v in net.state_dict().items()}
     old["layers.4.weight"], old["layers.4.bias"] = old["layers.4.weight"][:2], old["layers.4.bias"][:2]
     save_file({k: v.contiguous() for k, v in old.items()}, str(tmp_path / "old.safetensors"))
-    with pytest.raises(ValueError, match="is not a learned merge of 3 outputs"):
+    with pytest.raises(ValueError, match="is not a learned merge of 20 features and 3 or 4 "):
         LearnedMerge(str(tmp_path / "old.safetensors"))
+
+
+def tiny_maps(name, group=None, seed=0, shape=(8, 12)):
+    from lsn.merging.fit import SceneMaps
+
+    rng = np.random.default_rng(seed)
+    gt = rng.uniform(2, 20, shape).astype(np.float32)
+    network = gt + rng.normal(0, 3, shape).astype(np.float32)
+    found = classical(np.maximum(gt + rng.normal(0, 3, shape), 0.5), rng.random(shape) < 0.7)
+    image = rng.integers(0, 256, shape + (3,), dtype=np.uint8)
+    zeros = np.zeros(shape, np.float32)
+    return SceneMaps(name, name.partition("@")[0], network, np.full(shape, 0.5, np.float32),
+                     found, image, image, None, network, zeros.astype(np.uint8), zeros, gt,
+                     group=group)
+
+
+def test_the_held_out_groups_and_their_error_models():
+    from lsn.merging.fit import error_model, folds, leave_one_group_out
+
+    assert error_model("middlebury2003/cones@64#0") == "scanner"
+    assert error_model("middlebury2003/cones@16~scanner-outliers#2") == "scanner-outliers"
+    assert error_model("kitti2015_scans/000018_10@scan32") == "real"
+    assert error_model("kitti_object/000000@holdout") == "real"
+    maps = [tiny_maps("kitti2015_scans/000018_10@scan", "kitti2015_scans/drive_a", 0),
+            tiny_maps("kitti2015_scans/000019_10@scan", "kitti2015_scans/drive_a", 1),
+            tiny_maps("kitti2015_scans/000022_10@scan", "kitti2015_scans/drive_b", 2),
+            tiny_maps("cones@64#0", None, 3), tiny_maps("cones@64~clean#0", None, 4),
+            tiny_maps("venus@64#0", None, 5), tiny_maps("venus@64~clean#0", None, 6)]
+    found = [(kind, name, [m.name for m in maps if held(m)]) for kind, name, held in folds(maps)]
+    assert found == [
+        ("drive", "kitti2015_scans/drive_a", [maps[0].name, maps[1].name]),
+        ("drive", "kitti2015_scans/drive_b", [maps[2].name]),
+        ("scene", "cones", ["cones@64#0", "cones@64~clean#0"]),
+        ("scene", "venus", ["venus@64#0", "venus@64~clean#0"]),
+        ("error model", "scanner", ["cones@64#0", "venus@64#0"]),
+        ("error model", "clean", ["cones@64~clean#0", "venus@64~clean#0"])]
+    held_out = leave_one_group_out(maps, pixels=50, steps=3)
+    assert list(held_out.rows) == [f"{kind}/{name}" for kind, name, _ in found]
+    for (kind, name, versions) in found:
+        rows = held_out.rows[f"{kind}/{name}"]
+        assert list(rows) == versions
+        m = next(m for m in maps if m.name == versions[0])
+        assert rows[versions[0]]["rule"] == bad3(m.rule, m.gt)
+        assert rows[versions[0]]["network d1"] <= rows[versions[0]]["network"]  # D1 is stricter
+    # the calibration pixels: from the drive and scene folds only, each version once
+    taken = sum(len(p) for p, _ in held_out.taken["rule"].values())
+    assert sum(a.size for p, _ in held_out.taken["rule"].values() for a in p) == 7 * 50
+    assert taken == 3 * 7  # one array per version and source

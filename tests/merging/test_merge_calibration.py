@@ -32,6 +32,26 @@ def test_isotonic_is_the_least_squares_monotone_fit(seed):
     assert np.all(np.diff(y) >= 0)
 
 
+def test_isotonic_pools_tied_probabilities_whatever_their_order():
+    """Issue 38: tied p were fitted by their order (1.0 at 0.9 where the rate is 0.5)."""
+    p = np.array([0.2, 0.2, 0.9, 0.9, 0.9, 0.9])
+    right = np.array([1, 0, 0, 0, 1, 1])
+    x, y = isotonic(p, right)
+    assert x == [0.2, 0.9] and y == pytest.approx([0.5, 0.5])
+    rng = np.random.default_rng(0)
+    p = rng.integers(0, 5, 300) / 4  # five levels, many ties
+    right = rng.random(300) < p
+    first = isotonic(p, right)
+    for _ in range(3):
+        order = rng.permutation(300)
+        again = isotonic(p[order], right[order])
+        assert again[0] == first[0] and again[1] == pytest.approx(first[1])
+    # each level's fit is its own rate where the rates already rise
+    rates = [right[p == v].mean() for v in np.unique(p)]
+    if np.all(np.diff(rates) >= 0):
+        assert first[1] == pytest.approx(rates)
+
+
 def test_isotonic_calibrates_an_overconfident_probability():
     rng = np.random.default_rng(0)
     truth = rng.random(20000)

@@ -1,0 +1,160 @@
+"""The learned merge's model: per pixel, the probability that each estimate is within 3 px.
+
+A small per-pixel network (:class:`MergeNet`: the :data:`~lsn.merging.evidence.FEATURES`,
+standardised, through two hidden layers of ``hidden`` units, to the logits of
+:data:`OUTPUTS`: "the network is within 3 px", "the classical matcher is", "the matcher's
+background fill is", and the choice itself, "the network is where the other candidate is
+not") reads the evidence of :func:`lsn.merging.evidence.evidence`. :func:`choose` merges by
+it; :class:`MergeModel` holds it with the isotonic calibrations of what each merge took
+(:mod:`lsn.merging.calibration`), so that the same network scores the learned merge's choice
+(:mod:`lsn.merging.learned`) and the rule's (:mod:`lsn.merging.confidence_merge`). Trained by
+:mod:`lsn.merging.fit`; the shipped one (:data:`WEIGHTS`) with the JSON beside it saying what
+it was fitted for.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from lsn.classical.base import ClassicalDisparity
+from lsn.errors import InputError
+from lsn.merging.base import CLASSICAL, FILL, NETWORK, Merged
+from lsn.merging.calibration import Table, apply_table
+from lsn.merging.evidence import FEATURES
+
+WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "merge-learned.safetensors"
+"""The shipped weights of the learned merge (their data, settings, calibration and figures in
+the JSON beside them)."""
+
+SOURCES = ("network", "classical", "fill")
+"""The candidates, in the order of the logits and of :attr:`Merged.source`'s values."""
+assert (NETWORK, CLASSICAL, FILL) == (0, 1, 2)
+
+OUTPUTS = SOURCES + ("choice",)
+"""The logits of a :class:`MergeNet`: "within 3 px" of each of :data:`SOURCES`, and the
+choice itself: "the network is within 3 px where the other candidate (the classical disparity
+where valid, its fill where not) is not", trained on the pixels where exactly one of the two
+is (a merge that takes the network where it is above one half)."""
+
+
+class MergeNet(nn.Module):
+    """(N, F) evidence -> (N, O) logits of :data:`OUTPUTS` (O = 4; a net of 3 has the heads
+    alone and chooses by them)."""
+
+    def __init__(self, features: int = len(FEATURES), hidden: int = 32,
+                 outputs: int = len(OUTPUTS)):
+        super().__init__()
+        if outputs not in (len(SOURCES), len(OUTPUTS)):
+            raise InputError(f"outputs: expected {len(SOURCES)} or {len(OUTPUTS)}, got {outputs}")
+        self.register_buffer("mean", torch.zeros(features))
+        self.register_buffer("std", torch.ones(features))
+        self.layers = nn.Sequential(nn.Linear(features, hidden), nn.ReLU(),
+                                    nn.Linear(hidden, hidden), nn.ReLU(),
+                                    nn.Linear(hidden, outputs))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers((x - self.mean) / self.std)
+
+
+def taken(p: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """(H, W): each pixel's entry of ``p`` (H, W, 3) for the source it took (``source``)."""
+    return np.take_along_axis(p, source[..., None].astype(np.int64), -1)[..., 0]
+
+
+@dataclass
+class MergeModel:
+    """A :class:`MergeNet` with its calibrations: merge ("rule", "learned") -> a
+    :data:`~lsn.merging.calibration.Table` of the sources it took."""
+
+    net: MergeNet
+    calibration: dict[str, Table] = field(default_factory=dict)
+    margin: float | None = None
+    """Where given, the learned merge's choice overrules the rule only where it is more than
+    this from one half (:func:`choose`); None: the choice alone."""
+
+    def probabilities(self, features: np.ndarray) -> np.ndarray:
+        """(H, W, O) the raw probabilities of :data:`OUTPUTS` for (H, W, F) evidence (the
+        standardisation folded into the first layer, the activations in place: one pass of
+        three matrix products over the pixels)."""
+        first, *rest = [m for m in self.net.layers if isinstance(m, nn.Linear)]
+        with torch.no_grad():
+            weight = first.weight / self.net.std
+            bias = first.bias - weight @ self.net.mean
+            x = torch.from_numpy(np.ascontiguousarray(features).reshape(-1, features.shape[-1]))
+            x = torch.addmm(bias, x, weight.T).relu_()
+            x = torch.addmm(rest[0].bias, x, rest[0].weight.T).relu_()
+            x = torch.addmm(rest[1].bias, x, rest[1].weight.T).sigmoid_()
+            return x.numpy().reshape(*features.shape[:-1], x.shape[-1])
+
+    def confidence(self, p: np.ndarray, source: np.ndarray, merge: str) -> np.ndarray:
+        """(H, W) the probability that the source each pixel took (``source``, (H, W)) is
+        within 3 px: its raw p of ``p`` (H, W, O) through ``merge``'s calibration."""
+        return apply_table(taken(p[..., :len(SOURCES)], source),
+                           source, self.calibration.get(merge, {}), SOURCES)
+
+
+def load_merge_model(path: str | Path) -> MergeModel:
+    """A :class:`MergeModel` from a safetensors file (``hidden`` and the calibrations from
+    the JSON beside it; none there: raw probabilities)."""
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"weights: expected a learned merge's safetensors file, got {str(path)!r}"
+                         f" (not found; lsn.merging.fit trains one)")
+    meta_path = path.with_suffix(".json")
+    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    state = load_file(str(path))
+    last = state.get("layers.4.weight")
+    outputs = len(OUTPUTS) if last is None else int(last.shape[0])
+    try:
+        net = MergeNet(hidden=meta.get("settings", {}).get("hidden", 32), outputs=outputs)
+        net.load_state_dict(state)
+    except Exception as error:
+        raise InputError(f"weights: {str(path)!r} is not a learned merge of "
+                         f"{len(FEATURES)} features and {len(SOURCES)} or {len(OUTPUTS)} "
+                         f"outputs ({error})") from None
+    return MergeModel(net.eval(), meta.get("calibration", {}),
+                      meta.get("settings", {}).get("margin"))
+
+
+@lru_cache(maxsize=1)
+def shipped() -> MergeModel:
+    """The shipped :class:`MergeModel` (:data:`WEIGHTS`), loaded once."""
+    return load_merge_model(WEIGHTS)
+
+
+def choose(network: np.ndarray, classical: ClassicalDisparity, fill: np.ndarray,
+           p: np.ndarray, fill_holes: bool = False, rule: np.ndarray | None = None,
+           margin: float = 0.0) -> Merged:
+    """The merge of the candidates by the probabilities ``p`` (H, W, O) of :data:`OUTPUTS`
+    (module): the network where the choice is above one half, else the other candidate (with
+    three outputs: the likeliest of the heads); with ``fill_holes`` the fill in every hole.
+    Given the rule's ``source`` (``rule``, (H, W)), the choice overrules it only where it is
+    sure, more than ``margin`` from one half; elsewhere the rule's choice stands. Its
+    confidence is the raw p of what each pixel took."""
+    valid = np.asarray(classical.valid, bool)
+    heads = p[..., :len(SOURCES)]
+    if not valid.any():  # nothing to fill from: the network's
+        source = np.zeros(network.shape, np.uint8)
+    elif p.shape[-1] == len(OUTPUTS):
+        other = np.where(valid, CLASSICAL, FILL).astype(np.uint8)
+        take = p[..., 3] > 0.5
+        if rule is not None:
+            take = np.where(np.abs(p[..., 3] - 0.5) > margin, take, rule == NETWORK)
+        source = np.where(take & ~(fill_holes & ~valid), NETWORK, other)
+    else:
+        scored = np.stack([np.where(fill_holes & ~valid, -1.0, heads[..., 0]),
+                           np.where(valid, heads[..., 1], -1.0),
+                           np.where(valid, -1.0, heads[..., 2])], -1)
+        source = np.argmax(scored, -1)
+    source = source.astype(np.uint8)
+    out = np.choose(source, [network, np.where(valid, classical.disparity, 0.0), fill])
+    return Merged(out.astype(np.float32), source, taken(heads, source).astype(np.float32))
