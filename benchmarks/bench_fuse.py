@@ -52,9 +52,9 @@ import torch
 import lsn
 from bench_classical import kitti_frame, median_seconds, opencv_sgbm, peak_mb  # beside this
 from lsn.classical.base import match
-from lsn.merging.confidence_merge import rule_confidence
 from lsn.pipeline.confidence import blend, network_confidence
-from lsn.merging.confidence_merge import ConfidenceMerge
+from lsn.merging.confidence_merge import ConfidenceMerge, rule_confidence
+from lsn.merging.learned import LearnedMerge
 from lsn.factory import create_model
 from lsn.pipeline.fusion import ADAPT_STEPS, CLASSICAL_MATCHER, MODEL, _inputs, checked_lidar
 from lsn.pipeline.inference import predict, working_range
@@ -73,7 +73,7 @@ STAGES: dict[str, tuple[Callable[..., Any], ...]] = {
     "Lidar check": (checked_lidar,),
     "classical matcher": (match,),
     "network": (predict,),
-    "merge": (ConfidenceMerge.__call__, upsample_disparity),
+    "merge": (ConfidenceMerge.__call__, LearnedMerge.__call__, upsample_disparity),
     "confidence": (network_confidence, rule_confidence, blend, resize_map),
     "model": (create_model,),
 }

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -35,6 +36,16 @@ from lsn.merging.fit import (calibration, leave_one_group_out, samples, train, v
 from lsn.metrics import expected_calibration_error
 
 KEYS = ("rule", "learned", "network", "oracle", "oracle3")
+
+NOTES = ("The learned merge and the scorer of the rule's choice (lsn.merging, issue 37): "
+         "trained by `{command}` on the tune split only (the report split never read): the "
+         "tune drives' KITTI 2015 frames with their real scans, the other tune scenes under "
+         "each simulated Lidar error model. 'versions' holds every held-out group's figures "
+         "(leave one drive, scene or error model out); settings.margin ({margin}) is the "
+         "smallest margin worse than the rule on no group: where the model's choice is not "
+         "that far from one half the rule's choice stands. 'fitted for' says what it was "
+         "fitted on; 'calibration' holds the isotonic curves of the held-out pixels (key "
+         "'rule' for the rule's choice, 'learned' for the choice alone).")
 
 
 def tune_maps(args: argparse.Namespace) -> list:
@@ -143,7 +154,10 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{merge}: held-out ECE raw {figures[f'ece {merge} raw']:.4f}, calibrated on the "
               f"same pixels {figures[f'ece {merge} calibrated (in sample)']:.4f}")
     weights = Path(__file__).resolve().parents[1] / "lsn" / "weights"
-    out = {"figures": figures, "versions": held_out.rows, "settings": settings,
+    command = "python examples/train_merge.py " + " ".join(
+        sys.argv[1:] if argv is None else argv)
+    out = {"notes": NOTES.format(command=command, margin=margin),
+           "figures": figures, "versions": held_out.rows, "settings": settings,
            "calibration": curves,
            "fitted for": {
                "network": "lidarstereonet-lite, the shipped weights (sha256 "

@@ -173,7 +173,7 @@ def test_predict_confidence_rises_where_the_lidar_agrees():
 
 # -- fuse ----------------------------------------------------------------------------------
 def test_fuse_details_carry_a_confidence(pair):  # noqa: F811
-    """With a classical matcher, the calibrated probability of what the rule took; without
+    """With a classical matcher, the calibrated probability of what the merge took; without
     one, the blend of c_net and the kept Lidar's agreement."""
     from lsn.merging.evidence import evidence
     from lsn.merging.merge_model import shipped
@@ -187,8 +187,19 @@ def test_fuse_details_carry_a_confidence(pair):  # noqa: F811
     model = shipped()
     features, _ = evidence(r.network, r.classical, left, right, r.network_confidence, lidar)
     p = model.probabilities(features)
-    np.testing.assert_allclose(r.confidence, model.confidence(p, r.source, "rule"), atol=1e-5)
-    assert "rule" in model.calibration  # the shipped weights carry the rule's calibration
+    # the default merge (the learned one) keeps the rule's choice where its model is unsure:
+    # there the rule's calibration, where it overruled the rule the learned choice's
+    from lsn.merging.confidence_merge import confidence_merge
+
+    rule = confidence_merge(r.network, r.classical, left, right,
+                            network_confidence=r.network_confidence).source
+    want = np.where(r.source == rule, model.confidence(p, r.source, "rule"),
+                    model.confidence(p, r.source, "learned"))
+    np.testing.assert_allclose(r.confidence, want, atol=1e-5)
+    assert {"rule", "learned"} <= set(model.calibration)  # the shipped weights carry both
+    ruled = lsn.fuse(left, right, lidar, guide_lidar="raw", merge="confidence", **kw)
+    np.testing.assert_allclose(ruled.confidence, model.confidence(p, ruled.source, "rule"),
+                               atol=1e-5)
     # the module's formula, pixel by pixel, without a matcher:
     # c = (c_net + w_l a_l) / (1 + w_l), a = exp(-|d - m| / 2 px), at the kept Lidar points
     from lsn.pipeline.confidence import AGREEMENT_SCALE, LIDAR_WEIGHT

@@ -34,19 +34,33 @@ class NetworkOnly:
 '''
 
 
-def test_the_rule_is_registered_and_is_fuses_default(pair):
+def test_the_rule_is_registered_and_the_learned_merge_is_fuses_default(pair):
     left, right, lidar = pair
-    assert "confidence" in lsn.MERGES.names()
+    assert {"confidence", "learned"} <= set(lsn.MERGES.names())
+    assert lsn.pipeline.fusion.MERGE == "learned"
     merge = lsn.MERGES.build({"type": "confidence", "min_network_confidence": 0.3})
     assert isinstance(merge, ConfidenceMerge) and merge.min_network_confidence == 0.3
-    result = lsn.fuse(left, right, lidar, return_details=True, **KW)
-    # the default is the rule at its defaults, applied to the two estimates fuse reports
+    result = lsn.fuse(left, right, lidar, merge="confidence", return_details=True, **KW)
+    # the rule at its defaults, applied to the two estimates fuse reports
     want = confidence_merge(result.network, result.classical, left, right,
                             network_confidence=result.network_confidence)
     np.testing.assert_array_equal(result.disparity, want.disparity)
-    for merge in ("confidence", {"type": "confidence"}, ConfidenceMerge()):
+    for merge in ({"type": "confidence"}, ConfidenceMerge()):
         np.testing.assert_array_equal(lsn.fuse(left, right, lidar, merge=merge, **KW),
                                       result.disparity)
+    # the default: the shipped learned merge, which keeps the rule's choice but where its
+    # model is sure (a margin of 0.45 from one half)
+    default = lsn.fuse(left, right, lidar, **KW)
+    np.testing.assert_array_equal(default, lsn.fuse(left, right, lidar, merge="learned", **KW))
+    from lsn.merging.merge_model import shipped
+
+    assert shipped().margin == 0.45
+    # without a Lidar (what it was not fitted for) the learned merge answers with the rule
+    np.testing.assert_array_equal(lsn.fuse(left, right, None, **KW),
+                                  lsn.fuse(left, right, None, merge="confidence", **KW))
+    alone = lsn.fuse(left, right, None, return_details=True, **KW)
+    ruled = lsn.fuse(left, right, None, merge="confidence", return_details=True, **KW)
+    np.testing.assert_array_equal(alone.confidence, ruled.confidence)
     # a stricter gate on the network changes the result, as the rule says
     strict = lsn.fuse(left, right, lidar, merge={"type": "confidence",
                                                  "min_network_confidence": 1.0}, **KW)
@@ -85,12 +99,13 @@ def test_a_merge_object_is_called_with_both_estimates(pair):
 
 
 def test_only_a_merge_that_takes_score_is_asked_to_score(pair):
-    """lsn.fuse passes ``score=True`` to a merge whose ``takes_score`` is True (the rule) with
+    """lsn.fuse passes ``score=True`` to a merge whose ``takes_score`` is True (the rule, the
+    learned merge) with
     ``return_details=True`` only; a merge without the keyword is called as before and, giving
     no confidence, gets the pipeline's blend of c_net and the kept Lidar's and the matcher's
     agreement."""
     left, right, lidar = pair
-    default = lsn.fuse(left, right, lidar, return_details=True, **KW)
+    default = lsn.fuse(left, right, lidar, merge="confidence", return_details=True, **KW)
 
     def plain(network, classical, left, right, *, fill_holes, network_confidence, lidar):
         return ConfidenceMerge()(network, classical, left, right, fill_holes=fill_holes,

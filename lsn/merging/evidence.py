@@ -90,7 +90,7 @@ def evidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarra
     grey = [grey_image(x, n, shape) for x, n in ((left, "left"), (right, "right"))]
     valid = np.asarray(classical.valid, bool)
     d_cls = np.where(valid, classical.disparity, 0.0).astype(np.float32)
-    fill = fill_holes(d_cls) if valid.any() else network.copy()
+    fill = fill_holes(d_cls) if (d_cls > 0).any() else network.copy()  # nothing to fill from
     other = np.where(valid, d_cls, fill).astype(np.float32)
     cost_net = matching_cost(*grey, network)
     cost_other = matching_cost(*grey, other)

@@ -2,8 +2,9 @@
 model of :mod:`lsn.merging.merge_model`.
 
 Each pixel takes the network's disparity or the other candidate (the classical disparity
-where the matcher's left-right check kept it, its background fill where not; without a Lidar,
-as the rule does, the fill in every hole) by the model's choice. With a ``margin`` (the
+where the matcher's left-right check kept it, its background fill where not) by the model's
+choice. It was fitted on calls with a Lidar only (``lsn/weights/merge-learned.json``, "fitted
+for"): without one (``fill_holes``, lsn.fuse's stereo-only path) it answers with the rule. With a ``margin`` (the
 shipped merge's, chosen leave-one-group-out on the tune split: ``docs/accuracy.md``) the
 choice overrules the rule (:mod:`lsn.merging.confidence_merge`) only where it is that sure;
 elsewhere the rule's choice stands. Its confidence is the calibrated probability that what it
@@ -23,7 +24,7 @@ from lsn.config.registries import MERGES
 from lsn.config.spec import Spec, validate
 from lsn.errors import InputError
 from lsn.merging.base import Merged
-from lsn.merging.confidence_merge import confidence_merge
+from lsn.merging.confidence_merge import ConfidenceMerge, confidence_merge
 from lsn.merging.evidence import evidence
 from lsn.merging.merge_model import choose, load_merge_model, shipped
 
@@ -64,6 +65,9 @@ class LearnedMerge:
         if left is None or right is None or network_confidence is None:
             raise InputError("left, right, network_confidence: the learned merge needs the pair "
                              "and the network's confidence, got None")
+        if fill_holes:  # no Lidar: not what the model was fitted for (its file says so)
+            return ConfidenceMerge()(network, classical, left, right, fill_holes=True,
+                                     network_confidence=network_confidence, score=score)
         features, fill = evidence(network, classical, left, right, network_confidence, lidar)
         p = self.model.probabilities(features)
         rule = None

@@ -103,9 +103,11 @@ class FuseResult:
             pixel is within 3 px of the truth, calibrated on the tune split's held-out scenes
             (:mod:`lsn.merging.calibration`): the merge's own (``Merged.confidence``; a
             merge whose ``takes_score`` is True is asked for it with ``score=True``): the
-            learned merge's, or for the rule (the default) that of the estimate it took by
-            the shipped :class:`~lsn.merging.merge_model.MergeModel` through the rule's
-            calibration (:func:`~lsn.merging.confidence_merge.rule_confidence`); with no
+            learned merge's (the default: where it kept the rule's choice through the rule's
+            calibration, where it overruled it through its own), or for the rule that of
+            the estimate it took by the shipped :class:`~lsn.merging.merge_model.MergeModel`
+            through the rule's calibration
+            (:func:`~lsn.merging.confidence_merge.rule_confidence`); with no
             classical matcher (``classical=None``), or a merge that gives none,
             :mod:`lsn.pipeline.confidence`'s blend of the network's spread and the kept
             Lidar points' and the classical matcher's agreement (not a calibrated
@@ -195,11 +197,13 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
        left-right checked disparity, e.g. one seen through a foreground object, does not
        steer the matcher; ``"verified"``: the points the network's Verify test keeps;
        ``"raw"``: every point);
-    4. the merge (``merge``, a :data:`lsn.MERGES` entry; by default the confidence-aware rule,
-       :func:`lsn.merging.confidence_merge.confidence_merge`): the classical disparity where
-       it is valid and explains the images better than the network, the network elsewhere
-       where it is valid; where it is not, the network when there is a Lidar and the network
-       is sure of itself (:mod:`lsn.pipeline.confidence`), else the classical background fill.
+    4. the merge (``merge``, a :data:`lsn.MERGES` entry): the confidence-aware rule
+       (``"confidence"``, :func:`lsn.merging.confidence_merge.confidence_merge`) takes the
+       classical disparity where it is valid and explains the images better than the
+       network, the network elsewhere where it is valid; where it is not, the network when
+       there is a Lidar and the network is sure of itself (:mod:`lsn.pipeline.confidence`),
+       else the classical background fill. By default (``"learned"``, :data:`MERGE`) a small
+       per-pixel network overrules the rule's choice where it is sure (:mod:`lsn.merging`).
 
     The caller's random state (Python, NumPy, torch, CUDA) is left as it was.
 

@@ -212,3 +212,16 @@ def test_the_held_out_groups_and_their_error_models():
     taken = sum(len(p) for p, _ in held_out.taken["rule"].values())
     assert sum(a.size for p, _ in held_out.taken["rule"].values() for a in p) == 7 * 50
     assert taken == 3 * 7  # one array per version and source
+
+
+def test_evidence_of_a_matcher_whose_valid_pixels_are_all_zero():
+    """SGBM may keep pixels at 0 px: there is nothing to fill from (the network stands in),
+    where fill_holes used to raise on the empty map."""
+    shape = (6, 10)
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, shape, dtype=np.uint8)
+    network = np.full(shape, 3.0, np.float32)
+    found = classical(np.zeros(shape), np.ones(shape, bool))
+    features, fill = evidence(network, found, image, image, np.full(shape, 0.5))
+    np.testing.assert_array_equal(fill, network)
+    assert np.isfinite(features).all()
