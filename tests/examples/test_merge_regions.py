@@ -52,3 +52,47 @@ def test_regions_and_the_rule_against_brute_force():
     pred = np.array([10.0, 10.0, 100.0, 100.0])
     truth = np.array([12.9, 13.1, 105.2, 106.0])  # 3 px, or 5% of the truth
     assert module.right(pred, truth).tolist() == [True, False, True, False]
+
+
+def test_the_choice_cnn_crops_and_reads_the_evidence_as_an_image():
+    spec = importlib.util.spec_from_file_location("merge_cnn", EXAMPLES / "merge_cnn.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    import torch
+
+    from lsn.classical.base import ClassicalDisparity
+    from lsn.merging.fit import SceneMaps
+
+    rng = np.random.default_rng(0)
+    shape = (70, 80)
+    gt = rng.uniform(5, 30, shape).astype(np.float32)
+    network = (gt + rng.normal(0, 4, shape)).astype(np.float32)
+    valid = rng.random(shape) < 0.7
+    found = ClassicalDisparity(
+        np.where(valid, np.maximum(gt + rng.normal(0, 4, shape), 0.5), 0).astype(np.float32),
+        valid.astype(np.float32), valid)
+    image = rng.integers(0, 256, shape + (3,), dtype=np.uint8)
+    zeros = np.zeros(shape, np.float32)
+    m = SceneMaps("s@64", "s", network, np.full(shape, 0.5, np.float32), found, image, image,
+                  None, network, zeros.astype(np.uint8), zeros, gt)
+    (x, label, counts), = module.crops(m, np.random.default_rng(1), 1)
+    assert x.shape == (20, 64, 64) and label.shape == counts.shape == (64, 64)
+    # the whole map as one crop: the label and where it counts, pixel by pixel
+    m.gt, m.network = gt[:64, :64], network[:64, :64]
+    for name in ("left", "right"):
+        setattr(m, name, image[:64, :64])
+    m.classical = ClassicalDisparity(found.disparity[:64, :64], found.confidence[:64, :64],
+                                     valid[:64, :64])
+    m.network_confidence = np.full((64, 64), 0.5, np.float32)
+    m.features = None
+    m.__post_init__()
+    (x, label, counts), = module.crops(m, np.random.default_rng(1), 1)
+    right = np.abs(m.network - m.gt) <= 3
+    other = np.where(valid[:64, :64], np.abs(m.classical.disparity - m.gt) <= 3,
+                     np.abs(m.fill - m.gt) <= 3)
+    np.testing.assert_array_equal(label, right)
+    np.testing.assert_array_equal(counts, right != other)
+    np.testing.assert_array_equal(x, m.features.transpose(2, 0, 1).astype(np.float16))
+    net = module.train([(x, label, counts)] * 4, steps=2)
+    bigger = np.zeros((1, 20) + shape, np.float32)
+    assert net(torch.from_numpy(bigger)).shape == (1, 1) + shape  # fully convolutional
