@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from lsn.classical.base import ClassicalDisparity
+from lsn.errors import InputError
 from lsn.merging.base import Merged
 from lsn.merging.calibration import WITHIN, Table, isotonic
 from lsn.merging.evidence import FEATURES, evidence
@@ -122,11 +123,46 @@ def cached(cache: str | Path, key: str, make: Callable[[], SceneMaps]) -> SceneM
     return found
 
 
+def maps_stamp() -> dict[str, str]:
+    """What :func:`scene_maps` depends on beyond the scene: the shipped network's weights
+    (their sha256), the classical matcher and the Lidar that guides it (lsn.fuse's
+    defaults). The evidence is recomputed from the maps, so it is not part of it."""
+    import hashlib
+
+    from lsn.pipeline.fusion import CLASSICAL_MATCHER, MODEL
+
+    weights = Path(__file__).resolve().parents[1] / "weights" / f"{MODEL}.safetensors"
+    return {"network": f"{MODEL} sha256 {hashlib.sha256(weights.read_bytes()).hexdigest()}",
+            "classical": CLASSICAL_MATCHER, "guide_lidar": GUIDE_LIDAR}
+
+
+def check_cache(cache: str | Path) -> None:
+    """Refuse a cache of maps made with another network or matcher (``cache/stamp.json``,
+    :func:`maps_stamp`; written on first use): stale maps would train a merge for a
+    network that no longer runs."""
+    import json
+
+    from lsn.files import atomic_write_bytes
+
+    path = Path(cache) / "stamp.json"
+    stamp = maps_stamp()
+    if not path.is_file():
+        atomic_write_bytes(path, (json.dumps(stamp, indent=1) + "\n").encode())
+        return
+    found = json.loads(path.read_text())
+    if found != stamp:
+        changed = sorted(k for k in set(found) | set(stamp) if found.get(k) != stamp.get(k))
+        raise InputError(f"cache: {str(cache)!r} holds maps of another {', '.join(changed)} "
+                         f"({found}; now {stamp}); pass another cache folder or empty it")
+
+
 def version_maps(scenes: Callable[[int], Iterable[Any]], cache: str | Path,
                  seeds: Sequence[int] = (0,)) -> list[SceneMaps]:
     """:class:`SceneMaps` of every scene version ``scenes(seed)`` gives for each of ``seeds``
     (e.g. ``lambda seed: validation_scenes(split="tune", seed=seed)``; a real scan's
-    versions, ``seed`` None, once), named ``scene@version#seed``, cached in ``cache``."""
+    versions, ``seed`` None, once), named ``scene@version#seed``, cached in ``cache`` (made
+    with the network and matcher of :func:`maps_stamp`, :func:`check_cache`)."""
+    check_cache(cache)
     maps = []
     for i, seed in enumerate(seeds):
         for scene in scenes(seed):

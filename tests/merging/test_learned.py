@@ -225,3 +225,20 @@ def test_evidence_of_a_matcher_whose_valid_pixels_are_all_zero():
     features, fill = evidence(network, found, image, image, np.full(shape, 0.5))
     np.testing.assert_array_equal(fill, network)
     assert np.isfinite(features).all()
+
+
+def test_a_cache_of_maps_refuses_another_network(tmp_path, monkeypatch):
+    """Issue 38: the merge's cache was keyed by scene and seed only; a changed network reused
+    stale maps."""
+    import json
+
+    from lsn.merging import fit
+
+    made = []
+    maps = fit.version_maps(lambda seed: [], tmp_path)  # nothing to map: only the stamp
+    assert maps == [] and json.loads((tmp_path / "stamp.json").read_text()) == fit.maps_stamp()
+    fit.version_maps(lambda seed: made, tmp_path)  # the same stamp: accepted
+    real = fit.maps_stamp()
+    monkeypatch.setattr(fit, "maps_stamp", lambda: {**real, "network": "retrained weights"})
+    with pytest.raises(ValueError, match="holds maps of another network"):
+        fit.version_maps(lambda seed: made, tmp_path)
