@@ -20,7 +20,6 @@ The report split is never read.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 import time
@@ -32,7 +31,8 @@ import torch
 from lsn.data.noise import ERROR_MODELS
 from lsn.data.validation import validation_scenes
 from lsn.merging.calibration import apply
-from lsn.merging.fit import (calibration, leave_one_group_out, samples, train, version_maps)
+from lsn.merging.fit import (calibration, leave_one_group_out, maps_stamp, samples, train,
+                             version_maps)
 from lsn.metrics import expected_calibration_error
 
 KEYS = ("rule", "learned", "network", "oracle", "oracle3")
@@ -102,10 +102,6 @@ def choose_margin(figures: dict, margins: list[float]) -> tuple[float | None, bo
     return min(options, key=lambda o: (worse[o], -1 if o is None else o)), False
 
 
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -153,16 +149,13 @@ def main(argv: list[str] | None = None) -> dict:
         figures[f"ece {merge} calibrated (in sample)"] = expected_calibration_error(fitted, right)
         print(f"{merge}: held-out ECE raw {figures[f'ece {merge} raw']:.4f}, calibrated on the "
               f"same pixels {figures[f'ece {merge} calibrated (in sample)']:.4f}")
-    weights = Path(__file__).resolve().parents[1] / "lsn" / "weights"
     command = "python examples/train_merge.py " + " ".join(
         sys.argv[1:] if argv is None else argv)
     out = {"notes": NOTES.format(command=command, margin=margin),
            "figures": figures, "versions": held_out.rows, "settings": settings,
            "calibration": curves,
            "fitted for": {
-               "network": "lidarstereonet-lite, the shipped weights (sha256 "
-                          f"{sha256(weights / 'lidarstereonet-lite.safetensors')})",
-               "classical": "census-sgm", "guide_lidar": "checked", "scale": 1.0,
+               **maps_stamp(), "scale": 1.0,
                "lidar": ["real KITTI HDL-64E scans (64, 32, 16 beams)",
                          *[f"simulated: {m}" for m in args.error_models]]},
            "data": {"split": "tune", "lines": args.lines, "seeds": args.seeds,

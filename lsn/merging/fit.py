@@ -56,7 +56,6 @@ class SceneMaps:
     gt: np.ndarray      # 0 = unknown
     features: np.ndarray | None = None  # (H, W, F)
     fill: np.ndarray | None = None
-    max_disparity: float | None = None  # the range lsn.fuse chose, px
     group: str | None = None            # what a leave-one-out holds out together
     objects: np.ndarray | None = None   # KITTI's object map, where the scene has one
 
@@ -104,7 +103,6 @@ def scene_maps(scene: Any, **fuse_options: Any) -> SceneMaps:
     return SceneMaps(scene.name, scene.name.partition("@")[0], result.network,
                      result.network_confidence, result.classical, scene.left, scene.right,
                      lidar, result.disparity, result.source, old, np.maximum(gt, 0.0),
-                     max_disparity=float(result.range.max_disparity),
                      group=getattr(scene, "group", scene.name.partition("@")[0]),
                      objects=getattr(scene, "objects", None))
 
