@@ -88,14 +88,18 @@ def add_rig_options(parser) -> None:
     (:func:`lsn.rig.read_rig`), for the commands that read a pair."""
     parser.add_argument("--rig", default=None,
                         help="instead of --calib, for unrectified images: the rig's calibration "
-                        "(an OpenCV YAML with K1 D1 K2 D2 R T, a Kalibr camchain, or the left "
-                        "camera's ROS CameraInfo YAML with --rig-right); each pair is "
-                        "rectified first (lsn.rig)")
+                        "(an OpenCV YAML with K1 D1 K2 D2 R T in metres, a Kalibr camchain, or "
+                        "the left camera's ROS CameraInfo YAML with --rig-right; OpenCV's "
+                        "radial-tangential or fisheye distortion); each pair is rectified "
+                        "first (lsn.rig)")
     parser.add_argument("--rig-right", default=None,
                         help="the right camera's ROS CameraInfo YAML, with --rig")
     parser.add_argument("--lidar-extrinsic", default=None, metavar="FILE",
-                        help="with --rig: the Lidar -> left camera transform (12 or 16 numbers, "
-                        "or KITTI's calib_velo_to_cam.txt), if the rig file has none")
+                        help="with --rig: the Lidar -> left camera transform, m, to the rig's "
+                        "physical (unrectified) left camera, the one of K1, not the rectified "
+                        "one: 12 or 16 numbers, or KITTI's calib_velo_to_cam.txt (which maps "
+                        "to KITTI's camera 0: composed with the calib_cam_to_cam.txt beside "
+                        "it); overrides the rig file's")
 
 
 def rig_from_args(args):
