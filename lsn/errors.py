@@ -42,6 +42,11 @@ class InputWarning(UserWarning):
     the wrong unit): the message says what was seen and what it probably is."""
 
 
+class ConfidenceWithheld(UserWarning):
+    """:func:`lsn.fuse` gives no confidence for this call: its calibration was not measured
+    (or does not hold) in the call's setting (:mod:`lsn.pipeline.confidence_domain`)."""
+
+
 def warn_input(message: str, category: type[Warning] = InputWarning) -> None:
     """``warnings.warn`` pointing at the first caller outside lsn (the user's line that
     called :func:`lsn.fuse`, however deep in lsn the check is), as Python 3.12's

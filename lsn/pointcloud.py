@@ -17,11 +17,15 @@ camera's own frame used here ignores it (take ``Calibration.velo_to_rect`` and `
 4th column to go on to camera 0 or the Lidar, as :func:`lsn.data.geometry.disparity_to_points`
 does).
 
-- :func:`disparity_to_camera_points`: a disparity map to ``(N, 3)`` points;
+- :func:`disparity_to_camera_points`: a disparity map to ``(N, 3)`` points, those farther than
+  ``max_depth`` (default :data:`lsn.metrics.MAX_DEPTH`, 80 m, as ``lsn infer --max-depth``)
+  left out;
 - :func:`camera_points_to_disparity`: the inverse, points to a z-buffered disparity map;
 - :func:`write_ply` / :func:`read_ply`: binary little-endian PLY files of coloured points
   with an optional per-point confidence (what ``lsn infer --pointcloud`` writes), readable
-  by MeshLab, CloudCompare, Open3D.
+  by MeshLab, CloudCompare, Open3D. One PLY parser, ``plyfile`` (``pip install 'lsn[ply]'``),
+  reads these and the scans of :mod:`lsn.lidar_files`; the writer is lsn's own (a fixed
+  header and one array's bytes), so that ``lsn infer --pointcloud`` needs no extra.
 
 Example:
     >>> import numpy as np
@@ -42,16 +46,11 @@ import torch
 from lsn.errors import InputError, InputTypeError
 from lsn.files import atomic_write_bytes
 from lsn.io import as_map
+from lsn.metrics import MAX_DEPTH
 
 __all__ = ["camera_points_to_disparity", "disparity_to_camera_points", "read_ply", "write_ply"]
 
 PathLike = str | os.PathLike
-
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "<i2",
-              "int16": "<i2", "ushort": "<u2", "uint16": "<u2", "int": "<i4", "int32": "<i4",
-              "uint": "<u4", "uint32": "<u4", "float": "<f4", "float32": "<f4",
-              "double": "<f8", "float64": "<f8"}
-"""PLY's scalar types and their little-endian NumPy dtypes."""
 
 _VERTEX = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
                     ("red", "u1"), ("green", "u1"), ("blue", "u1")])
@@ -103,7 +102,9 @@ def _camera(focal: Any, baseline: Any, cx: Any, cy: Any, doffs: Any
 
 # -- geometry -----------------------------------------------------------------------------------
 def disparity_to_camera_points(disparity: Any, focal: float, baseline: float, cx: float,
-                               cy: float, doffs: float = 0.0, mask: Any = None) -> np.ndarray:
+                               cy: float, doffs: float = 0.0, mask: Any = None, *,
+                               max_depth: float | None = MAX_DEPTH, return_mask: bool = False
+                               ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Back-project a disparity map into the rectified left camera's frame (see the module).
 
     Args:
@@ -113,15 +114,20 @@ def disparity_to_camera_points(disparity: Any, focal: float, baseline: float, cx
         cx, cy: principal point of the left camera, px.
         doffs: ``cx_right - cx_left``, px (0 for KITTI).
         mask: optional ``(H, W)`` bool, True where a point is wanted.
+        max_depth: the farthest ``Z`` kept, m (default :data:`lsn.metrics.MAX_DEPTH`, 80 m,
+            KITTI's range and ``lsn infer --max-depth``'s default: a disparity of a fraction
+            of a pixel, the sky's, is hundreds of metres away); None keeps every depth.
+        return_mask: also return the ``(H, W)`` bool selection of the pixels the points are of.
 
     Returns:
         ``(N, 3)`` float64 ``X, Y, Z`` in metres, one per pixel where ``mask`` holds (all
-        pixels without one), ``D > 0`` and ``D + doffs > 0``, in row-major pixel order: so
-        ``image[keep]`` (``keep`` that same (H, W) selection) gives their colours.
+        pixels without one), ``D > 0``, ``D + doffs > 0`` and ``Z <= max_depth``, in
+        row-major pixel order: so ``image[keep]`` (``keep`` that (H, W) selection, the second
+        value with ``return_mask``) gives their colours.
 
     Raises:
         InputError / InputTypeError naming the argument: a map of another layout, a
-        non-positive focal or baseline, a mask of another shape.
+        non-positive focal, baseline or max_depth, a mask of another shape.
     """
     d = as_map(disparity, "disparity")
     focal, baseline, cx, cy, doffs = _camera(focal, baseline, cx, cy, doffs)
@@ -134,11 +140,16 @@ def disparity_to_camera_points(disparity: Any, focal: float, baseline: float, cx
         if m.dtype != np.bool_:
             raise InputTypeError(f"mask: expected bool, got {m.dtype}")
         keep &= m
+    if max_depth is not None:
+        limit = _number(max_depth, "max_depth", True)
+        with np.errstate(divide="ignore", invalid="ignore"):  # where D + doffs <= 0: dropped
+            keep &= focal * baseline / (d + doffs) <= limit
     row, col = np.nonzero(keep)
     z = focal * baseline / (d[row, col] + doffs)
     x = (col - cx) * z / focal
     y = (row - cy) * z / focal
-    return np.stack([x, y, z], axis=1)
+    points = np.stack([x, y, z], axis=1)
+    return (points, keep) if return_mask else points
 
 
 def camera_points_to_disparity(points: Any, focal: float, baseline: float, cx: float,
@@ -266,116 +277,50 @@ def write_ply(path: PathLike, points: Any, colors: Any, confidence: Any = None, 
 
 
 def read_ply(path: PathLike) -> dict[str, np.ndarray]:
-    """Read a binary little-endian PLY point cloud, such as :func:`write_ply` writes.
+    """Read a PLY point cloud, such as :func:`write_ply` writes, through plyfile (ASCII or
+    binary of either byte order; ``pip install 'lsn[ply]'``).
 
-    The first element must be ``vertex``, with scalar properties ``x, y, z`` (float or
-    double) and ``red, green, blue`` (uchar); an optional ``confidence`` (float or double)
-    is read too, other scalar properties and later elements (faces) are ignored.
+    The ``vertex`` element must have scalar properties ``x, y, z`` (float or double, one
+    type) and ``red, green, blue`` (uchar); an optional ``confidence`` (float or double) is
+    read too, other properties and elements (faces) are ignored.
 
     Returns:
         ``{"points": (N, 3), "colors": (N, 3) uint8}`` plus ``"confidence": (N,)`` when the
         file has it: the arguments of :func:`write_ply` (``write_ply(p, **read_ply(q))``
-        copies a file). Values keep their stored types (float32 for what :func:`write_ply`
-        writes).
+        copies a file). Values keep their stored types, in the machine's byte order
+        (float32 for what :func:`write_ply` writes).
 
     Raises:
         FileNotFoundError: no such file.
-        InputError naming the file: not a PLY file, an ASCII or big-endian one, a header
-            without ``end_header``, no vertex element first, a missing or list property,
-            data shorter than the header says (a truncated file).
+        InputError naming the file: plyfile cannot read it (not PLY, a damaged or truncated
+            file), no vertex element, a missing property or one of another type; or plyfile
+            is not installed.
     """
+    from lsn.lidar_files.ply import read_vertices
+
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"file {str(path)!r} does not exist")
-    data = path.read_bytes()
+    rows = read_vertices(path)
     where = f"{str(path)!r}"
-    if not (data.startswith(b"ply\n") or data.startswith(b"ply\r\n")):
-        raise InputError(f"{where}: not a PLY file (expected it to start with a 'ply' line, "
-                         f"got {data[:16]!r})")
-    end = data.find(b"end_header")
-    if end < 0:
-        raise InputError(f"{where}: PLY header without 'end_header' (a truncated or damaged "
-                         "file)")
-    body = data.find(b"\n", end)
-    if body < 0:
-        raise InputError(f"{where}: PLY header without a line end after 'end_header'")
-    try:
-        lines = [line.strip() for line in data[:end].decode("ascii").splitlines()]
-    except UnicodeDecodeError:
-        raise InputError(f"{where}: PLY header is not ASCII text") from None
-    fmt = None
-    elements: list[tuple[str, int, list[tuple[str, str]]]] = []
-    for line in lines[1:]:
-        words = line.split()
-        if not words or words[0] in ("comment", "obj_info"):
-            continue
-        if words[0] == "format":
-            fmt = " ".join(words[1:])
-        elif words[0] == "element" and len(words) == 3:
-            try:
-                count = int(words[2])
-            except ValueError:
-                raise InputError(f"{where}: bad PLY element line {line!r}") from None
-            if count < 0:
-                raise InputError(f"{where}: bad PLY element line {line!r}")
-            elements.append((words[1], count, []))
-        elif words[0] == "property" and elements:
-            if len(words) >= 2 and words[1] == "list":
-                elements[-1][2].append((words[-1], "list"))
-            elif len(words) == 3:
-                elements[-1][2].append((words[2], words[1]))
-            else:
-                raise InputError(f"{where}: bad PLY property line {line!r}")
-        else:
-            raise InputError(f"{where}: unexpected PLY header line {line!r}")
-    if fmt is None:
-        raise InputError(f"{where}: PLY header without a 'format' line")
-    if fmt.split()[0] == "ascii":
-        raise InputError(f"{where}: an ASCII PLY file; lsn reads binary little-endian PLY "
-                         "(format binary_little_endian 1.0), as lsn.pointcloud.write_ply "
-                         "writes it")
-    if fmt != "binary_little_endian 1.0":
-        raise InputError(f"{where}: PLY format {fmt!r}; lsn reads 'binary_little_endian 1.0'")
-    if not elements or elements[0][0] != "vertex":
-        raise InputError(f"{where}: expected the PLY file's first element to be 'vertex', got "
-                         f"{[e[0] for e in elements]}")
-    _, count, properties = elements[0]
-    fields = []
-    for name, kind in properties:
-        if kind == "list":
-            raise InputError(f"{where}: vertex property {name!r} is a list; expected scalar "
-                             "vertex properties")
-        if kind not in _PLY_TYPES:
-            raise InputError(f"{where}: vertex property {name!r} has unknown type {kind!r}")
-        fields.append((name, _PLY_TYPES[kind]))
-    names = [f[0] for f in fields]
-    if len(set(names)) != len(names):
-        raise InputError(f"{where}: vertex properties named twice: {names}")
+    names = list(rows.dtype.names or ())
     expected = {"x": "f", "y": "f", "z": "f", "red": "u1", "green": "u1", "blue": "u1"}
-    kinds = dict(fields)
-    missing = [n for n in expected if n not in kinds]
+    missing = [n for n in expected if n not in names]
     if missing:
         raise InputError(f"{where}: the vertex element lacks the properties {missing} (has "
                          f"{names}); expected x, y, z and red, green, blue")
     for name, want in expected.items():
-        have = np.dtype(kinds[name])
+        have = rows.dtype[name]
         if (want == "f" and have.kind != "f") or (want == "u1" and have != np.uint8):
             raise InputError(f"{where}: vertex property {name!r} is {have}; expected "
                              f"{'float or double' if want == 'f' else 'uchar'}")
-    if len({np.dtype(kinds[a]) for a in "xyz"}) != 1:
+    if len({rows.dtype[a] for a in "xyz"}) != 1:
         raise InputError(f"{where}: vertex properties x, y, z have different types")
-    if "confidence" in kinds and np.dtype(kinds["confidence"]).kind != "f":
+    if "confidence" in names and rows.dtype["confidence"].kind != "f":
         raise InputError(f"{where}: vertex property 'confidence' is "
-                         f"{np.dtype(kinds['confidence'])}; expected float or double")
-    dtype = np.dtype(fields)
-    start = body + 1
-    if len(data) - start < count * dtype.itemsize:
-        raise InputError(f"{where}: truncated PLY file: expected {count * dtype.itemsize} "
-                         f"bytes of vertex data ({count} vertices of {dtype.itemsize} bytes), "
-                         f"got {len(data) - start}")
-    rows = np.frombuffer(data, dtype, count=count, offset=start)
+                         f"{rows.dtype['confidence']}; expected float or double")
     out = {"points": np.stack([rows[a] for a in "xyz"], axis=1),
            "colors": np.stack([rows[c] for c in ("red", "green", "blue")], axis=1)}
-    if "confidence" in kinds:
+    if "confidence" in names:
         out["confidence"] = rows["confidence"].copy()
     return out

@@ -1,5 +1,6 @@
 """Small ROS bags the recording tests write themselves, with rosbags' own writers and
-serialisers: ROS 1 (.bag), ROS 2 sqlite3 (.db3) and ROS 2 mcap."""
+serialisers: ROS 1 (.bag), ROS 2 sqlite3 (.db3) and ROS 2 mcap. A stamp is an int of ns
+(exact: ``1_700_000_000_123_456_789``) or a float of s (``10.002``, rounded to the ns)."""
 
 import cv2
 import numpy as np
@@ -9,23 +10,32 @@ from shared_data import require_module
 KINDS = ("ros1", "ros2-sqlite3", "ros2-mcap")
 
 
+def ns(stamp) -> int:
+    """A stamp as int ns: an int is ns already, a float is s."""
+    return stamp if isinstance(stamp, int) else round(stamp * 1e9)
+
+
 def header(ts, stamp, frame_id="cam"):
     t = ts.types
-    time = t["builtin_interfaces/msg/Time"](sec=int(stamp), nanosec=int(round((stamp % 1) * 1e9)))
+    sec, nanosec = divmod(ns(stamp), 1_000_000_000)
+    time = t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
     if "seq" in [f for f in t["std_msgs/msg/Header"].__dataclass_fields__]:
         return t["std_msgs/msg/Header"](seq=0, stamp=time, frame_id=frame_id)
     return t["std_msgs/msg/Header"](stamp=time, frame_id=frame_id)
 
 
 def image_msg(ts, stamp, rgb, encoding="rgb8", pad=0):
-    """A sensor_msgs/Image of uint8 (H, W, 3) RGB, rows padded by ``pad`` bytes."""
+    """A sensor_msgs/Image of uint8 (H, W, 3) RGB (rgb8, bgr8) or of (H, W) grey (uint8
+    mono8, uint16 mono16, written little-endian), rows padded by ``pad`` bytes."""
     pixels = rgb[..., ::-1] if encoding == "bgr8" else rgb
     height, width = rgb.shape[:2]
-    rows = np.zeros((height, width * 3 + pad), np.uint8)
-    rows[:, :width * 3] = pixels.reshape(height, -1)
+    raw = np.ascontiguousarray(pixels, pixels.dtype.newbyteorder("<")).view(np.uint8)
+    raw = raw.reshape(height, -1)
+    rows = np.zeros((height, raw.shape[1] + pad), np.uint8)
+    rows[:, :raw.shape[1]] = raw
     return ts.types["sensor_msgs/msg/Image"](
         header=header(ts, stamp), height=height, width=width, encoding=encoding,
-        is_bigendian=0, step=width * 3 + pad, data=rows.ravel())
+        is_bigendian=0, step=rows.shape[1], data=rows.ravel())
 
 
 def compressed_msg(ts, stamp, rgb):
@@ -50,7 +60,7 @@ def cloud_msg(ts, stamp, points, pad=4):
 
 
 def write_bag(path, kind, messages):
-    """Write ``messages`` [(topic, msgtype, stamp s, msg-maker(ts))] as a bag of ``kind``;
+    """Write ``messages`` [(topic, msgtype, stamp, msg-maker(ts))] as a bag of ``kind``;
     the bag time of each is its stamp + 3 ms (received after it was taken)."""
     require_module("rosbags", "ros")
     from rosbags.typesys import Stores, get_typestore
@@ -68,9 +78,9 @@ def write_bag(path, kind, messages):
         writer, serialise = Writer(path, version=9, storage_plugin=plugin), ts.serialize_cdr
     with writer:
         connections = {}
-        for topic, msgtype, stamp, make in sorted(messages, key=lambda m: m[2]):
+        for topic, msgtype, stamp, make in sorted(messages, key=lambda m: ns(m[2])):
             if topic not in connections:
                 connections[topic] = writer.add_connection(topic, msgtype, typestore=ts)
-            writer.write(connections[topic], int(round((stamp + 0.003) * 1e9)),
+            writer.write(connections[topic], ns(stamp) + 3_000_000,
                          serialise(make(ts), msgtype))
     return path

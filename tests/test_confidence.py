@@ -12,6 +12,7 @@ import torch
 import torch.nn.functional as F
 
 import lsn
+from lsn.pipeline.confidence_domain import measuring
 from lsn.pipeline.confidence import (AGREEMENT_SCALE, SPREAD_SCALE, blend, capture_scores,
                             spread_confidence)
 from lsn.matching.regression import disparity_regression, disparity_spread
@@ -174,7 +175,14 @@ def test_predict_confidence_rises_where_the_lidar_agrees():
 # -- fuse ----------------------------------------------------------------------------------
 def test_fuse_details_carry_a_confidence(pair):  # noqa: F811
     """With a classical matcher, the calibrated probability of what the merge took; without
-    one, the blend of c_net and the kept Lidar's agreement."""
+    one, the blend of c_net and the kept Lidar's agreement (what lsn.fuse computes: the
+    network here is a random one, whose confidence lsn.fuse withholds outside
+    ``measuring()``, tests/test_confidence_domain.py)."""
+    with measuring():
+        _fuse_details_carry_a_confidence(pair)
+
+
+def _fuse_details_carry_a_confidence(pair):
     from lsn.merging.evidence import evidence
     from lsn.merging.merge_model import shipped
 

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 import lsn
+from lsn.pipeline.confidence_domain import measuring
 from lsn.pipeline.baselines import nearest_fill
 
 # A network small enough for 2 CPU cores; its pooling windows fit a 64 x 128 working size.
@@ -87,8 +88,9 @@ def test_scale_runs_the_prediction_smaller_and_returns_every_map_at_the_input_si
     lidar2[::2, ::2] = lidar * 2
     net = lsn.create_model(TINY, pretrained=False)
     kw = {k: v for k, v in KW.items() if k not in ("model", "pretrained")}
-    out = lsn.fuse(*big, lidar2, adapt_steps=0, return_details=True, model=net,
-                   **{**kw, "scale": 0.5})
+    with measuring():  # a random network: its confidence is otherwise withheld
+        out = lsn.fuse(*big, lidar2, adapt_steps=0, return_details=True, model=net,
+                       **{**kw, "scale": 0.5})
     for name in ("disparity", "confidence", "network", "network_confidence", "lidar_left",
                  "kept_left", "source"):
         assert getattr(out, name).shape == (128, 256), name

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import lsn
+from lsn.pipeline.confidence_domain import measuring
 from lsn.merging.confidence_merge import ConfidenceMerge, confidence_merge
 from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from test_fusion import KW, pair  # noqa: F401  (the fixture)
@@ -105,13 +106,15 @@ def test_only_a_merge_that_takes_score_is_asked_to_score(pair):
     no confidence, gets the pipeline's blend of c_net and the kept Lidar's and the matcher's
     agreement."""
     left, right, lidar = pair
-    default = lsn.fuse(left, right, lidar, merge="confidence", return_details=True, **KW)
+    with measuring():  # a random network: its confidence is otherwise withheld
+        default = lsn.fuse(left, right, lidar, merge="confidence", return_details=True, **KW)
 
     def plain(network, classical, left, right, *, fill_holes, network_confidence, lidar):
         return ConfidenceMerge()(network, classical, left, right, fill_holes=fill_holes,
                                  network_confidence=network_confidence, lidar=lidar)
 
-    result = lsn.fuse(left, right, lidar, merge=plain, return_details=True, **KW)
+    with measuring():
+        result = lsn.fuse(left, right, lidar, merge=plain, return_details=True, **KW)
     np.testing.assert_array_equal(result.disparity, default.disparity)
     np.testing.assert_array_equal(result.source, default.source)
     kept = np.where(result.kept_left, result.lidar_left, 0.0)

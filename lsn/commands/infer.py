@@ -8,7 +8,8 @@ alone). A raw scan (``--lidar scan.bin`` with
 views; a Lidar disparity PNG is used as it is.
 
 ``--bag`` reads a ROS 1 or ROS 2 bag instead (:mod:`lsn.recordings`: ``--left``/``--right``
-image topics, ``--lidar`` a PointCloud2 topic, paired by nearest stamp); ``--rig`` rectifies
+image topics, ``--lidar`` a PointCloud2 topic, paired by nearest stamp; 16-bit images divided
+by ``2**bits - 1``, ``--bit-depth`` or the pair's own range, said on a line); ``--rig`` rectifies
 unrectified images with their OpenCV, Kalibr or ROS calibration (:mod:`lsn.rig`);
 ``--folder`` also takes a KITTI raw drive as downloaded.
 
@@ -23,7 +24,11 @@ Outputs, one file per frame under ``--out`` (the frame's name is the left image'
     OUT/confidence/NAME.png  16-bit grey confidence of the disparity: round(c x 65535) for c in
                              [0, 1] (lsn.io.read_confidence_png reads it),
                              every pixel, whatever --min-confidence; with a classical matcher
-                             the calibrated probability that the pixel is within 3 px
+                             the calibrated probability that the pixel is within 3 px;
+                             with depth_sigma/, written only where lsn.fuse gives a
+                             confidence: in the settings where its calibration was measured
+                             (the shipped network at lsn.fuse's defaults...; a line says
+                             so before the first frame, docs/accuracy.md)
     OUT/color/NAME.png       colour preview of the disparity (turbo; no value = black), under
                              a title, over a colour bar in px
     OUT/pointcloud/NAME.ply  with --pointcloud: the fused depth as coloured points, binary
@@ -32,7 +37,8 @@ Outputs, one file per frame under ``--out`` (the frame's name is the left image'
 
 ``--min-confidence C`` (0..1, default 0) writes the pixels whose confidence is below C as
 "no value": 0 in the disparity and depth PNGs (KITTI's convention), black in the preview,
-left out of the point cloud.
+left out of the point cloud; in a setting where the confidence is withheld it is refused
+(exit 2). ``disparity/`` is written last: a frame whose disparity exists is whole.
 
 The point cloud is in the rectified left camera's frame: x right, y down, z forward,
 metres, origin at its optical centre. A pixel (u, v) with disparity D > 0 is the point
@@ -41,7 +47,10 @@ calibration's P_left (P_left[0, 0], P_left[0, 2], P_left[1, 2]) and B its baseli
 --focal, --baseline and --principal CX CY (default: the image centre, ((W - 1) / 2,
 (H - 1) / 2)). KITTI's P2 has a 4th column too, camera 2's offset from the reference camera
 0: the left camera's own frame ignores it (:mod:`lsn.pointcloud`). Points farther than
---max-depth (80 m, KITTI's range) are left out.
+--max-depth (80 m, KITTI's range: lsn.metrics.MAX_DEPTH, the default of
+lsn.pointcloud.disparity_to_camera_points too) are left out. A depth beyond the 255.996 m a
+KITTI depth PNG holds (m x 256 in 16 bits) is written there as 0: each frame's line and the
+run's last line count those pixels.
 
 Every file is written atomically (temporary name + rename).
 
@@ -57,6 +66,7 @@ naming those frames.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import sys
 import time
@@ -70,7 +80,10 @@ from lsn.commands.frames import (Frame, LoadedFrame, add_rig_options, existing, 
 from lsn.commands.model_options import (add_model_options, check_model_options,
                                         load_model_from_args)
 from lsn.commands.outputs import OUTPUT_KINDS, CloudOptions, outputs_complete, write_outputs
-from lsn.errors import InputError, InputWarning, size_text
+from lsn.errors import ConfidenceWithheld, InputError, InputWarning, size_text
+from lsn.io import PNG_MAX
+from lsn.metrics import MAX_DEPTH
+from lsn.recordings.bag import PAIR_TOLERANCE, SCAN_TOLERANCE
 
 NAME = "infer"
 HELP = "dense disparity (and depth) for a stereo pair or a folder, with optional Lidar"
@@ -100,12 +113,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --bag: the left camera's Image or CompressedImage topic")
     parser.add_argument("--right", dest="right_topic", default=None, metavar="TOPIC",
                         help="with --bag: the right camera's topic")
-    parser.add_argument("--pair-tolerance", type=float, default=0.01, metavar="S",
+    parser.add_argument("--pair-tolerance", type=float, default=PAIR_TOLERANCE, metavar="S",
                         help="with --bag: the most a right image's stamp may differ from the "
-                        "left's, s (default 0.01)")
-    parser.add_argument("--scan-tolerance", type=float, default=0.05, metavar="S",
+                        f"left's, s (default {PAIR_TOLERANCE:g})")
+    parser.add_argument("--scan-tolerance", type=float, default=SCAN_TOLERANCE, metavar="S",
                         help="with --bag: the most a scan's stamp may differ from the pair's, s "
-                        "(default 0.05: half a 10 Hz sweep)")
+                        f"(default {SCAN_TOLERANCE:g}: half a 10 Hz sweep)")
+    parser.add_argument("--bit-depth", type=int, default=None, metavar="BITS",
+                        help="with --bag: the bits of the cameras' 16-bit images (mono16, "
+                        "rgb16, 16-bit Bayer or PNG), e.g. 12: each is divided by 2^BITS - 1 "
+                        "(default: the fewest bits, 8 at least, that hold the pair's largest "
+                        "value; a line says which when it changes)")
     parser.add_argument("--lidar", default=None,
                         help="the pair's Lidar: a scan (.bin float32 x,y,z,r, .npy N x 3|4, "
                         ".pcd, .ply, .las/.laz; needs --calib or --rig) or a left-view "
@@ -156,9 +174,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the point cloud's frame: the rectified left camera (default), the "
                         "unrectified one the calibration's Lidar transform ends in (a rig's "
                         "left camera; KITTI's camera 0), or the Lidar's")
-    parser.add_argument("--max-depth", type=float, default=80.0,
+    parser.add_argument("--max-depth", type=float, default=MAX_DEPTH,
                         help="points farther than this are left out of the point cloud, m "
-                        "(default: 80, KITTI's range)")
+                        f"(default: {MAX_DEPTH:g}, KITTI's range)")
     add_model_options(parser)
     add_runtime_options(parser)
 
@@ -195,6 +213,9 @@ def _bag_frames(args: argparse.Namespace) -> list[Frame]:
                          "--lidar TOPIC for the PointCloud2)")
     if args.lidar_right is not None:
         raise UsageError("--lidar-right: not with --bag (the scan is projected into both views)")
+    if args.bit_depth is not None and not 1 <= args.bit_depth <= 16:
+        raise UsageError(f"--bit-depth: expected the cameras' bits, 1 to 16, got "
+                         f"{args.bit_depth}")
     found, pairing = bag_frames(existing(args.bag, "--bag"), args.left_topic, args.right_topic,
                                 args.lidar, pair_tolerance=args.pair_tolerance,
                                 scan_tolerance=args.scan_tolerance)
@@ -205,7 +226,21 @@ def _bag_frames(args: argparse.Namespace) -> list[Frame]:
                          f"(--pair-tolerance {args.pair_tolerance} s, --scan-tolerance "
                          f"{args.scan_tolerance} s)")
     calib = existing(args.calib, "--calib")
-    return [Frame(f.name, None, None, calib=calib, source=f.load) for f in found]
+    said = None  # the bits of the 16-bit images last said
+
+    def source(frame) -> tuple:
+        nonlocal said
+        images = frame.read(args.bit_depth)
+        if images.bit_depth is not None and images.bit_depth != said:
+            said = images.bit_depth
+            how = (f"--bit-depth {args.bit_depth}" if args.bit_depth is not None else
+                   "the fewest that hold the pair's largest value; --bit-depth BITS sets them")
+            print(f"lsn infer: frame {frame.name!r}: 16-bit images divided by "
+                  f"{(1 << said) - 1} ({said} bits: {how})", flush=True)
+        return images.left, images.right, images.scan
+
+    return [Frame(f.name, None, None, calib=calib, source=functools.partial(source, f))
+            for f in found]
 
 
 def _rig(args: argparse.Namespace, frames: list[Frame]):
@@ -243,6 +278,9 @@ def run(args: argparse.Namespace) -> int:
         frames = _bag_frames(args)
     elif args.left_topic or args.right_topic:
         raise UsageError("--left, --right: topics of a recording, only with --bag")
+    elif args.bit_depth is not None:
+        raise UsageError("--bit-depth: of a recording's 16-bit images, only with --bag (an "
+                         "image file's own depth scales it)")
     elif args.folder is not None:
         if args.left is not None or args.lidar is not None:
             raise UsageError("--folder: give either a folder or LEFT RIGHT (with --lidar), "
@@ -315,9 +353,11 @@ def run(args: argparse.Namespace) -> int:
     if first is None:
         return _summary(failed, len(todo))
     net = load_model_from_args(args, device)
+    _say_confidence(net, args, first)
     position = {id(f): i + 1 for i, f in enumerate(todo)}
     started = time.perf_counter()
     done = 0
+    too_deep = []  # per written frame: its pixels beyond a depth PNG's range
     writing = None
     # the next frame is read and the last one written in background threads while the
     # network runs on this one
@@ -332,7 +372,7 @@ def run(args: argparse.Namespace) -> int:
                 begin = time.perf_counter()
                 result = _fuse(loaded, net, args, max_disparity, frame, failed, folder)
                 if writing is not None:
-                    writing.result()  # an error writing the last frame stops the run
+                    too_deep.append(writing.result())  # an error writing it stops the run
                     writing = None
                 if result is not None:
                     done += 1
@@ -341,8 +381,31 @@ def run(args: argparse.Namespace) -> int:
                                             started, done)
             current = None if reading is None else (upcoming, reading.result())
         if writing is not None:
-            writing.result()
-    return _summary(failed, len(todo))
+            too_deep.append(writing.result())
+    return _summary(failed, len(todo), too_deep)
+
+
+def _say_confidence(net, args: argparse.Namespace, first: LoadedFrame) -> None:
+    """Say once, before the first frame, where lsn.fuse will withhold the confidence (the
+    run's setting is not one where its calibration was measured,
+    :mod:`lsn.pipeline.confidence_domain`); with ``--min-confidence`` that is an error."""
+    from lsn.pipeline.confidence_domain import is_measuring, setting, withheld
+    from lsn.pipeline.fusion import GUIDE_LIDAR, MERGE
+
+    if is_measuring():
+        return
+    has_lidar = first.scan is not None or first.lidar_left is not None
+    reason = withheld(setting(net, None if args.classical == "none" else args.classical, MERGE,
+                              scale=args.scale, lidar=has_lidar, guide_lidar=GUIDE_LIDAR,
+                              bf16=args.bf16, clean_lidar=args.clean_lidar))
+    if reason is None:
+        return
+    if args.min_confidence > 0:
+        raise UsageError(f"--min-confidence {args.min_confidence:g}: lsn.fuse withholds the "
+                         f"confidence in this run's setting ({reason}); drop "
+                         "--min-confidence, or run in a measured setting (docs/accuracy.md)")
+    print(f"lsn infer: no confidence/ nor depth_sigma/: lsn.fuse withholds the confidence in "
+          f"this run's setting ({reason})", file=sys.stderr, flush=True)
 
 
 def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, frame: Frame,
@@ -365,6 +428,8 @@ def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, fra
                           seed=0 if args.seed is None else args.seed, return_details=True)
         said = set()
         for warning in caught:  # a likely mistake in the input: one line, naming the frame
+            if issubclass(warning.category, ConfidenceWithheld):
+                continue  # said once before the first frame (_say_confidence)
             if issubclass(warning.category, InputWarning):
                 line = " ".join(str(warning.message).split())
                 if line not in said:
@@ -391,26 +456,38 @@ def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, fra
 
 
 def _write(out: Path, frame: Frame, loaded: LoadedFrame, result, args: argparse.Namespace,
-           where: str, begin: float, started: float, done: int) -> None:
-    """Write one frame's outputs and print its line (in the writer thread)."""
+           where: str, begin: float, started: float, done: int) -> int:
+    """Write one frame's outputs and print its line (in the writer thread); return its pixels
+    with a depth beyond a KITTI depth PNG's range, written as 0."""
     cloud = None
     if args.pointcloud:
         cloud = CloudOptions(loaded.left, loaded.principal, args.max_depth,
                              loaded.calibration, args.points_frame)
-    paths = write_outputs(out, frame.name, result.disparity, loaded.camera, args.color_max,
-                          confidence=result.confidence, min_confidence=args.min_confidence,
-                          cloud=cloud)
+    written = write_outputs(out, frame.name, result.disparity, loaded.camera, args.color_max,
+                            confidence=result.confidence, min_confidence=args.min_confidence,
+                            cloud=cloud)
     now = time.perf_counter()
     print(f"{where} {frame.name}: {size_text(*loaded.left.shape[:2])}, "
           f"{loaded.lidar_points} Lidar points"
           + (f" ({loaded.lidar_hidden} hidden by nearer ones removed)" if loaded.lidar_hidden
-             else "") + f", {now - begin:.1f} s, "
+             else "")
+          + (f", {written.too_deep} px beyond {PNG_MAX:.3f} m written as 0 in depth/"
+             if written.too_deep else "") + f", {now - begin:.1f} s, "
           f"{done / (now - started):.2f} frames/s -> "
-          + ", ".join(str(p) for p in paths.values()), flush=True)
+          + ", ".join(str(p) for p in written.paths.values()), flush=True)
+    return written.too_deep
 
 
-def _summary(failed: list[str], total: int) -> int:
-    """Exit code 0, or 1 with a line naming the frames that were skipped for bad input."""
+def _summary(failed: list[str], total: int, too_deep: list[int] | tuple[int, ...] = ()) -> int:
+    """Exit code 0, or 1 with a line naming the frames that were skipped for bad input; a
+    warning first counting the pixels (``too_deep``: of each written frame) whose depth was
+    beyond a KITTI depth PNG's range and written as 0."""
+    deep = [count for count in too_deep if count]
+    if deep:
+        print(f"lsn infer: warning: {sum(deep)} pixels in {len(deep)} of {len(too_deep)} "
+              f"frames had a depth beyond {PNG_MAX:.3f} m, the most a KITTI depth PNG holds "
+              "(m x 256 in 16 bits): written as 0 (no value) in depth/ and depth_sigma/ (their "
+              "disparity is in disparity/)", file=sys.stderr, flush=True)
     if not failed:
         return 0
     names = ", ".join(repr(name) for name in failed[:10]) + (", ..." if len(failed) > 10 else "")

@@ -9,26 +9,39 @@ from pathlib import Path
 
 from lsn.commands import UsageError
 from lsn.commands.frames import Frame
+from lsn.metrics import MAX_DEPTH
 
 
 @dataclass
 class CloudOptions:
     """What ``--pointcloud`` needs beside the disparity: the left image's colours (uint8
-    ``H x W x 3``), the principal point ``(cx, cy)`` px, the farthest depth kept, m, and the
-    frame of the points (:meth:`lsn.data.calibration.Calibration.points_to`, with its
+    ``H x W x 3``), the principal point ``(cx, cy)`` px, the farthest depth kept, m (default
+    :data:`lsn.metrics.MAX_DEPTH`, as :func:`lsn.pointcloud.disparity_to_camera_points`'s),
+    and the frame of the points (:meth:`lsn.data.calibration.Calibration.points_to`, with its
     calibration; "rectified" needs none)."""
 
     colors: object
     principal: tuple[float, float]
-    max_depth: float = 80.0
+    max_depth: float = MAX_DEPTH
     calibration: object = None
     frame: str = "rectified"
 
 
+@dataclass
+class Written:
+    """What :func:`write_outputs` wrote: ``{kind: path}``, and the pixels with a depth beyond
+    :data:`lsn.io.PNG_MAX` (255.996 m, the most a KITTI depth PNG holds: m x 256 in 16 bits),
+    written as 0 (no value) in the depth and depth sigma PNGs."""
+
+    paths: dict
+    too_deep: int = 0
+
+
 def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *,
                   confidence=None, min_confidence: float = 0.0,
-                  cloud: CloudOptions | None = None) -> dict:
-    """Write the outputs of one frame (see the module); return ``{kind: path}``.
+                  cloud: CloudOptions | None = None) -> Written:
+    """Write the outputs of one frame (see the module); return what was written
+    (:class:`Written`).
 
     Args:
         disparity: ``(H, W)`` px (NumPy, as :func:`lsn.fuse` gives it) or a tensor
@@ -51,15 +64,19 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
 
     d = np.clip(np.nan_to_num(as_map(disparity, "disparity")), 0.0, PNG_MAX).astype(np.float32)
     c = None if confidence is None else as_map(confidence, "confidence").astype(np.float32)
+    if c is None and min_confidence > 0:
+        raise UsageError(f"--min-confidence {min_confidence:g}: frame {name!r} has no "
+                         "confidence to keep pixels by (lsn.fuse withheld it)")
     if c is not None and min_confidence > 0:
         d = np.where(c >= min_confidence, d, np.float32(0.0))
-    paths = {"disparity": out / "disparity" / f"{name}.png"}
-    write_disparity_png(paths["disparity"], d)
+    paths = {}
     depth = None
+    too_deep = 0
     if camera is not None:
         focal, baseline, doffs = camera
         depth = disparity_to_depth(torch.from_numpy(d).to(torch.float64), focal, baseline,
                                    doffs).numpy()
+        too_deep = int((depth > PNG_MAX).sum())
         paths["depth"] = out / "depth" / f"{name}.png"
         write_depth_png(paths["depth"], np.where(depth <= PNG_MAX, depth, 0.0))
     if c is not None:
@@ -82,16 +99,17 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
             raise UsageError("--pointcloud: needs the camera's focal length and baseline "
                              "(--calib, or --focal and --baseline)")
         focal, baseline, doffs = camera
-        keep = (depth > 0) & (depth <= cloud.max_depth)
-        points = disparity_to_camera_points(d, focal, baseline, *cloud.principal, doffs,
-                                            mask=keep)
+        points, keep = disparity_to_camera_points(d, focal, baseline, *cloud.principal, doffs,
+                                                  max_depth=cloud.max_depth, return_mask=True)
         if cloud.frame != "rectified":
             points = cloud.calibration.points_to(points, cloud.frame)
         colors = to_uint8(cloud.colors)[keep]
         paths["pointcloud"] = out / "pointcloud" / f"{name}.ply"
         write_ply(paths["pointcloud"], points, colors, None if c is None else c[keep],
                   frame=cloud.frame)
-    return paths
+    paths["disparity"] = out / "disparity" / f"{name}.png"  # last: it marks the frame whole
+    write_disparity_png(paths["disparity"], d)
+    return Written(paths, too_deep)
 
 
 OUTPUT_KINDS = ("disparity", "depth", "depth_sigma", "confidence", "color", "pointcloud")
@@ -99,12 +117,14 @@ OUTPUT_KINDS = ("disparity", "depth", "depth_sigma", "confidence", "color", "poi
 
 def outputs_complete(out: Path, frame: Frame, args: argparse.Namespace) -> bool:
     """Whether every output this run would write for ``frame`` is there (each file is
-    written atomically, so one that exists is whole): disparity, confidence and colour,
-    depth and its sigma where the camera is known (a calibration or --focal), the point cloud
-    with --pointcloud."""
-    kinds = ["disparity", "confidence", "color"]
+    written atomically, so one that exists is whole): disparity and colour, depth where the
+    camera is known (a calibration or --focal), the point cloud with --pointcloud. The
+    confidence and the depth's sigma are written where lsn.fuse gives a confidence (it
+    withholds it outside the settings where it was measured) and before the disparity,
+    which :func:`write_outputs` writes last: a frame whose disparity exists has them all."""
+    kinds = ["disparity", "color"]
     if frame.calib is not None or args.focal is not None or getattr(args, "rig", None):
-        kinds += ["depth", "depth_sigma"]
+        kinds.append("depth")
     if args.pointcloud:
         kinds.append("pointcloud")
     return all((out / kind / f"{frame.name}.{'ply' if kind == 'pointcloud' else 'png'}"

@@ -10,8 +10,10 @@ from lsn.errors import InputError
 from lsn.lidar_files import assemble, need
 
 
-def read_las(path: Path) -> np.ndarray:
-    """(N, 4) float32 of a LAS file's scaled x, y, z and its 16-bit intensity / 65535."""
+def read_las(path: Path, origin=None) -> np.ndarray:
+    """(N, 4) float32 of a LAS file's x, y, z (its integers times the scale plus the offset,
+    float64) less ``origin`` ((3,) m, in float64: :func:`lsn.lidar_files.assemble`), and its
+    16-bit intensity / 65535."""
     laspy = need("laspy", "las", path)
     try:
         las = laspy.read(str(path))
@@ -21,4 +23,4 @@ def read_las(path: Path) -> np.ndarray:
         raise InputError(f"lidar: cannot read {str(path)!r} as a LAS file ({error}){hint}"
                          ) from None
     xyz = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
-    return assemble(path, xyz, np.asarray(las.intensity, np.uint16))
+    return assemble(path, xyz, np.asarray(las.intensity, np.uint16), origin)

@@ -156,9 +156,9 @@ class ConfidenceMerge:
 
     def __init__(self, min_confidence: float = MIN_CONFIDENCE, window: int = WINDOW,
                  min_network_confidence: float = MIN_NETWORK_CONFIDENCE):
-        validate(ConfidenceMergeSpec, {"min_confidence": min_confidence, "window": window,
-                                       "min_network_confidence": min_network_confidence},
-                 "confidence")
+        self.spec = validate(ConfidenceMergeSpec, {
+            "min_confidence": min_confidence, "window": window,
+            "min_network_confidence": min_network_confidence}, "confidence")
         self.min_confidence, self.window = min_confidence, window
         self.min_network_confidence = min_network_confidence
 

@@ -47,7 +47,7 @@ class LearnedMerge:
     takes_score = True  # its confidence only when asked (score=True: lsn.fuse's details)
 
     def __init__(self, weights: str | None = None):
-        validate(LearnedMergeSpec, {"weights": weights}, "learned")
+        self.spec = validate(LearnedMergeSpec, {"weights": weights}, "learned")
         self.weights = weights
         self.model = shipped() if weights is None else load_merge_model(weights)
 

@@ -78,6 +78,11 @@ class MergeModel:
     margin: float | None = None
     """Where given, the learned merge's choice overrules the rule only where it is more than
     this from one half (:func:`choose`); None: the choice alone."""
+    fitted_for: dict = field(default_factory=dict)
+    """What it was fitted for (its JSON's "fitted for": the network's weights by sha256, the
+    matcher, the guiding Lidar, the scale, the Lidar kinds); empty where its file says
+    nothing. Where lsn.fuse's confidence holds is measured apart
+    (:mod:`lsn.pipeline.confidence_domain`)."""
 
     def probabilities(self, features: np.ndarray) -> np.ndarray:
         """(H, W, O) the raw probabilities of :data:`OUTPUTS` for (H, W, F) evidence (the
@@ -122,7 +127,7 @@ def load_merge_model(path: str | Path) -> MergeModel:
                          f"{len(FEATURES)} features and {len(SOURCES)} or {len(OUTPUTS)} "
                          f"outputs ({error})") from None
     return MergeModel(net.eval(), meta.get("calibration", {}),
-                      meta.get("settings", {}).get("margin"))
+                      meta.get("settings", {}).get("margin"), meta.get("fitted for", {}))
 
 
 @lru_cache(maxsize=1)

@@ -31,8 +31,9 @@ from lsn.build import build_filter
 from lsn.classical.base import ClassicalDisparity, match
 from lsn.pipeline.confidence import (CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend, capture_scores,
                             network_confidence)
+from lsn.pipeline.confidence_domain import is_measuring, setting, withheld
 from lsn.pipeline.disparity_range import DisparityRange, round_up16, using_range
-from lsn.errors import InputError
+from lsn.errors import ConfidenceWithheld, InputError
 from lsn.factory import create_model
 from lsn.pipeline.inference import default_device, predict, right_lidar_from_left, working_range
 from lsn.pipeline.inputs import as_disparity, as_image, lidar_maps_from_points, prepare_pair
@@ -110,8 +111,10 @@ class FuseResult:
             (:func:`~lsn.merging.confidence_merge.rule_confidence`); with no
             classical matcher (``classical=None``), or a merge that gives none,
             :mod:`lsn.pipeline.confidence`'s blend of the network's spread and the kept
-            Lidar points' and the classical matcher's agreement (not a calibrated
-            probability).
+            Lidar points' and the classical matcher's agreement. None (with a warning)
+            where the call leaves the settings in which its calibration was measured and
+            held (:mod:`lsn.pipeline.confidence_domain`: another network's weights, another
+            matcher or merge, another scale, ``bf16``...): ``confidence_withheld`` says why.
         network: (H, W) float32, the network's own disparity before the merge.
         network_confidence: (H, W) float32 in [0, 1], the network's own confidence c_net
             (the spread of its distribution alone, :mod:`lsn.pipeline.confidence`).
@@ -132,10 +135,12 @@ class FuseResult:
             :func:`checked_lidar`, px of the working ``scale``): 0.02-0.13 on real KITTI
             frames with their calibration at scale 1, 0.26 with 3 deg of yaw, 0.40 with 5;
             far more says the extrinsic may be off (:func:`lsn.check_calibration`). Else None.
+        confidence_withheld: why ``confidence`` is None
+            (:func:`lsn.pipeline.confidence_domain.withheld`); None where it is given.
     """
 
     disparity: np.ndarray
-    confidence: np.ndarray
+    confidence: np.ndarray | None
     network: np.ndarray
     network_confidence: np.ndarray
     lidar_left: np.ndarray | None
@@ -145,6 +150,7 @@ class FuseResult:
     range: DisparityRange
     records: list[dict[str, Any]]
     lidar_contradicted: float | None = None
+    confidence_withheld: str | None = None
 
 
 GUIDE_LIDARS = ("checked", "verified", "raw")
@@ -368,7 +374,16 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
     confidence = (_map_at(merged.confidence, size) if merged.confidence is not None else
                   blend(own_confidence, disparity, (lidar_kept, LIDAR_WEIGHT),
                         (sure, CLASSICAL_WEIGHT)))  # no matcher, or a merge that gives none
+    reason = None
+    if merged.confidence is None or type(merger).__module__.startswith("lsn."):  # lsn's own
+        reason = withheld(setting(net, classical, merger, scale=scale, lidar=lidar_np is not None,
+                                  guide_lidar=guide_lidar, bf16=bf16, clean_lidar=clean_lidar))
+    if reason is not None and not is_measuring():
+        warnings.warn(f"lsn.fuse: the confidence is withheld (None): {reason}",
+                      ConfidenceWithheld, stacklevel=2)
+        confidence = None
     return FuseResult(disparity=disparity, confidence=confidence, network=network,
+                      confidence_withheld=reason,
                       network_confidence=own_confidence, lidar_left=lidar_input,
                       kept_left=kept, classical=classical_maps,
                       source=resize_nearest(merged.source, size), range=chosen,

@@ -107,6 +107,13 @@ class PredictResult:
     range: DisparityRange
 
 
+def cleans_at_test(net: torch.nn.Module) -> bool:
+    """Whether ``net`` takes a Verify pass at test time by default (its spec's
+    ``feedback.at_test``; a network without a spec: no)."""
+    spec = getattr(net, "spec", None)
+    return bool(spec is not None and spec.feedback.at_test)
+
+
 def predict(model: torch.nn.Module, left: Any, right: Any, lidar_left: Any = None,
             lidar_right: Any = None, *, scale: float = 1.0,
             max_disparity: int | str | None = "auto", bf16: bool = False,
@@ -163,8 +170,7 @@ def predict(model: torch.nn.Module, left: Any, right: Any, lidar_left: Any = Non
                       DeprecationWarning, stacklevel=2)
     details = bool(return_details or return_confidence)
     if clean_lidar is None:
-        spec = getattr(net, "spec", None)
-        clean_lidar = bool(spec is not None and spec.feedback.at_test)
+        clean_lidar = cleans_at_test(net)
     device, dtype = _model_device_dtype(net)
     images, lidars, size = prepare_pair(left, right, lidar_left, lidar_right, scale)
     left_t, right_t = (x.to(device=device, dtype=dtype) for x in images)

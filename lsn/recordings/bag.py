@@ -9,11 +9,15 @@ where a stamp is 0) and pairs them:
 - each pair with the scan nearest to the left image's stamp, if within ``scan_tolerance``
   (s; half a sweep of a 10 Hz Lidar by default).
 
+Stamps are integer nanoseconds throughout (``sec * 10**9 + nanosec``, as the header holds
+them): a float of seconds since 1970 keeps only about 0.2 us, so the pairing compares
+integers and the tolerances are turned into ns once.
+
 Left images without a right partner and pairs without a scan are dropped and counted
 (:class:`Pairing`). A :class:`BagFrame` reads and decodes its three messages when
 :meth:`BagFrame.load` is called, so a long recording is never held in memory; its ``name`` is
-the left stamp in nanoseconds (sortable, unique: what ``lsn infer`` names its outputs by, and
-resumes by).
+the left stamp in nanoseconds, exactly (sortable, unique: what ``lsn infer`` names its outputs
+by, and resumes by).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -60,21 +65,41 @@ class Pairing:
         return text + (f", {self.no_scan} pairs without a scan" if self.scans else "")
 
 
+class BagImages(NamedTuple):
+    """What :meth:`BagFrame.read` gives: the pair as float32 (H, W, 3) RGB in [0, 1], the scan
+    (N, 3|4) float32 in the Lidar's frame (None without a Lidar topic), and the bits the
+    16-bit images were scaled by (``value / (2**bit_depth - 1)``; None: 8-bit images)."""
+
+    left: np.ndarray
+    right: np.ndarray
+    scan: np.ndarray | None
+    bit_depth: int | None
+
+
 @dataclass
 class BagFrame:
-    """One frame of a bag: its messages' (topic, bag time ns) and its stamps, s."""
+    """One frame of a bag: its messages' (topic, bag time ns) and its header stamps, ns."""
 
     name: str
     path: Path
     left: tuple[str, int]
     right: tuple[str, int]
     scan: tuple[str, int] | None = None
-    stamps: dict[str, float] = field(default_factory=dict)
+    stamps: dict[str, int] = field(default_factory=dict)
 
-    def load(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """``(left, right, scan)``: float32 (H, W, 3) RGB in [0, 1] twice and the scan (N, 3|4)
-        float32 in the Lidar's frame (None without a Lidar topic)."""
-        from lsn.recordings.messages import decode_compressed, decode_image, decode_pointcloud2
+    def load(self, bit_depth: int | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(left, right, scan)`` of :meth:`read` (what ``lsn.commands.frames.Frame.source``
+        gives)."""
+        return self.read(bit_depth)[:3]
+
+    def read(self, bit_depth: int | None = None) -> BagImages:
+        """Read and decode the frame's messages (:class:`BagImages`). 16-bit images (mono16,
+        rgb16, 16-bit Bayer, 16-bit PNG) are divided by ``2**bit_depth - 1``; ``bit_depth``
+        None: the fewest bits (8 at least) that hold the pair's largest value, the same for
+        both images (a 12-bit camera's 4095: 12) (:func:`lsn.recordings.messages.to_unit`)."""
+        from lsn.recordings.messages import (decode_compressed, decode_image,
+                                             decode_pointcloud2, to_unit)
 
         wanted = [self.left, self.right] + ([self.scan] if self.scan else [])
         found = _read_at(self.path, wanted)
@@ -87,7 +112,8 @@ class BagFrame:
                 out.append(decode_image(msg, topic))
             else:
                 out.append(decode_pointcloud2(msg, topic))
-        return out[0], out[1], out[2] if self.scan else None
+        (left, right), bits = to_unit(out[:2], bit_depth, (self.left[0], self.right[0]))
+        return BagImages(left, right, out[2] if self.scan else None, bits)
 
 
 def _read_at(path: Path, wanted: list[tuple[str, int]]) -> dict:
@@ -106,20 +132,29 @@ def _read_at(path: Path, wanted: list[tuple[str, int]]) -> dict:
     return out
 
 
-def _stamp(raw: bytes | memoryview, ros2: bool, bag_time: int) -> float:
-    """The header stamp in s, read from the serialised message without decoding it (every
-    message read here starts with a ``std_msgs/Header``: ROS 2's CDR, after its 4-byte
+def _stamp(raw: bytes | memoryview, ros2: bool, bag_time: int) -> int:
+    """The header stamp in integer ns, read from the serialised message without decoding it
+    (every message read here starts with a ``std_msgs/Header``: ROS 2's CDR, after its 4-byte
     encapsulation header, holds ``int32 sec, uint32 nanosec``, in the byte order its second
     byte names; ROS 1 holds ``uint32 seq, uint32 secs, uint32 nsecs``, little-endian), or the
-    bag's receive time where the stamp is 0."""
+    bag's receive time (ns) where the stamp is not positive."""
     raw = memoryview(raw)
-    if ros2:
-        order = "<" if raw[1] & 1 else ">"
-        sec, nanosec = np.frombuffer(raw[4:12], np.dtype(order + "u4"))
-    else:
-        sec, nanosec = np.frombuffer(raw[4:12], np.dtype("<u4"))
-    seconds = int(sec) + int(nanosec) * 1e-9
-    return seconds if seconds > 0 else bag_time * 1e-9
+    order = ("<" if raw[1] & 1 else ">") if ros2 else "<"
+    sec = int(np.frombuffer(raw[4:8], np.dtype(order + ("i4" if ros2 else "u4")))[0])
+    nanosec = int(np.frombuffer(raw[8:12], np.dtype(order + "u4"))[0])
+    stamp = sec * 1_000_000_000 + nanosec
+    return stamp if stamp > 0 else int(bag_time)
+
+
+def _nanoseconds(seconds: float, name: str) -> int:
+    """A tolerance in s as integer ns (an error naming it unless finite and >= 0)."""
+    try:
+        value = float(seconds)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not (np.isfinite(value) and value >= 0):
+        raise InputError(f"{name}: expected a tolerance >= 0 in s, got {seconds!r}")
+    return round(value * 1e9)
 
 
 def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None = None, *,
@@ -127,14 +162,17 @@ def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None
                ) -> tuple[list[BagFrame], Pairing]:
     """The frames of the bag at ``path`` (a ROS 1 ``.bag`` file or a ROS 2 bag folder, sqlite3
     or mcap) on the topics ``left``, ``right`` (Image or CompressedImage) and ``lidar``
-    (PointCloud2; None: no Lidar), and what was dropped (see the module)."""
+    (PointCloud2; None: no Lidar), and what was dropped (see the module). ``pair_tolerance``
+    and ``scan_tolerance`` are in s (compared as integer ns)."""
     AnyReader = _rosbags()
+    pair_ns = _nanoseconds(pair_tolerance, "pair_tolerance")
+    scan_ns = _nanoseconds(scan_tolerance, "scan_tolerance")
     path = Path(path)
     if not path.exists():
         raise InputError(f"bag: expected a ROS bag (a .bag file or a ROS 2 bag folder), got "
                          f"{str(path)!r} (not found)")
     topics = {"left": left, "right": right, **({"lidar": lidar} if lidar else {})}
-    times: dict[str, list[tuple[float, int]]] = {role: [] for role in topics}
+    times: dict[str, list[tuple[int, int]]] = {role: [] for role in topics}  # (stamp, bag) ns
     try:
         with AnyReader([path]) as reader:
             available = {c.topic: c.msgtype for c in reader.connections}
@@ -159,23 +197,23 @@ def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None
     report = Pairing(len(times["left"]), len(times["right"]), len(times.get("lidar", [])))
     rights = sorted(times["right"])
     used = np.zeros(len(rights), bool)
-    right_stamps = np.array([s for s, _ in rights])
+    right_stamps = np.array([s for s, _ in rights], np.int64)
     scans = sorted(times.get("lidar", []))
-    scan_stamps = np.array([s for s, _ in scans])
+    scan_stamps = np.array([s for s, _ in scans], np.int64)
+    unusable = np.iinfo(np.int64).max
     frames = []
     for stamp, bag_time in sorted(times["left"]):
-        gaps = np.where(used, np.inf, np.abs(right_stamps - stamp)) if rights else np.array([])
-        if not gaps.size or gaps.min() > pair_tolerance:
+        gaps = np.where(used, unusable, np.abs(right_stamps - stamp))
+        if not gaps.size or gaps.min() > pair_ns:
             report.no_right += 1
             continue
         index = int(gaps.argmin())
         used[index] = True
-        frame = BagFrame(str(int(round(stamp * 1e9))), path, (left, bag_time),
-                         (right, rights[index][1]),
+        frame = BagFrame(str(stamp), path, (left, bag_time), (right, rights[index][1]),
                          stamps={"left": stamp, "right": rights[index][0]})
         if lidar:
-            gaps = np.abs(scan_stamps - stamp) if scans else np.array([])
-            if not gaps.size or gaps.min() > scan_tolerance:
+            gaps = np.abs(scan_stamps - stamp)
+            if not gaps.size or gaps.min() > scan_ns:
                 report.no_scan += 1
                 continue
             nearest = int(gaps.argmin())

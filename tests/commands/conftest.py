@@ -94,3 +94,14 @@ def assert_one_line_error(result, *fragments: str) -> None:
     assert len(lines) == 1, err
     for fragment in fragments:
         assert fragment in lines[0], lines[0]
+
+
+@pytest.fixture
+def measured():
+    """Within the test lsn.fuse gives its confidence whatever the setting
+    (:func:`lsn.pipeline.confidence_domain.measuring`): the tiny model's confidence, which it
+    otherwise withholds (never measured), for the tests of how it is written."""
+    from lsn.pipeline.confidence_domain import measuring
+
+    with measuring():
+        yield

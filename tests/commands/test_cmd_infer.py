@@ -60,7 +60,7 @@ def test_infer_raw_frame_with_date_folder_calibration(shared, run_lsn, model_arg
     check_png(tmp_path / "disparity" / "0000000001.png", read_raw_image(left).shape[:2])
 
 
-def test_infer_with_a_lidar_disparity_png(shared, run_lsn, model_args, tmp_path):
+def test_infer_with_a_lidar_disparity_png(measured, shared, run_lsn, model_args, tmp_path):
     f = kitti_object(shared)
     height, width = read_raw_image(f["left"]).shape[:2]
     lidar = np.zeros((height, width), np.float32)
@@ -214,7 +214,7 @@ def confidence_of(out, name="left"):
     return raw
 
 
-def test_confidence_png_and_min_confidence(run_lsn, model_args, small_pair, tmp_path):
+def test_confidence_png_and_min_confidence(measured, run_lsn, model_args, small_pair, tmp_path):
     args = ("infer", *small_pair, "--focal", "100", "--baseline", "0.1", *model_args)
     code, out, err = run_lsn(*args, "--out", tmp_path / "all", "--min-confidence", "0")
     assert code == 0, err
@@ -262,7 +262,7 @@ def test_classical_none_is_the_network_alone(run_lsn, model_args, small_pair, tm
     assert not np.array_equal(sgbm, census)
 
 
-def test_pointcloud_with_focal_and_baseline(run_lsn, model_args, small_pair, tmp_path):
+def test_pointcloud_with_focal_and_baseline(measured, run_lsn, model_args, small_pair, tmp_path):
     from lsn.pointcloud import camera_points_to_disparity, read_ply
 
     f, b = 100.0, 0.1
@@ -338,3 +338,19 @@ def test_infer_warns_of_a_lidar_that_stereo_contradicts(shared, run_lsn, model_a
     code, _, err = run_lsn(*args, "--calib", tmp_path / "off.txt", "--out", tmp_path / "b")
     assert code == 0, err
     assert "of the Lidar's points are more than 3 px off what stereo alone finds" in err
+
+
+def test_a_users_own_weights_get_no_confidence_and_min_confidence_is_refused(
+        run_lsn, model_args, small_pair, tmp_path):
+    """The tiny checkpoint is not a network whose confidence was measured (issue 38): no
+    confidence/ (said once, before the first frame), and --min-confidence is refused rather
+    than silently keeping every pixel; the frame is still whole for a resume."""
+    code, out, err = run_lsn("infer", *small_pair, "--out", tmp_path / "a", *model_args)
+    assert code == 0, err
+    assert err.count("withholds the confidence") == 1 and "network weights sha256" in err
+    assert (tmp_path / "a" / "disparity" / "left.png").is_file()
+    assert not (tmp_path / "a" / "confidence").exists()
+    assert_one_line_error(run_lsn("infer", *small_pair, "--out", tmp_path / "b",
+                                  "--min-confidence", "0.3", *model_args),
+                          "--min-confidence 0.3", "withholds the confidence")
+    assert not (tmp_path / "b" / "disparity").exists()

@@ -15,7 +15,7 @@ import numpy as np
 from lsn.files import remove_stale_temporaries
 from lsn.io import read_disparity_png
 
-KINDS = ("disparity", "confidence", "color")
+KINDS = ("disparity", "color")  # no confidence: lsn.fuse withholds the tiny model's
 
 
 def make_folder(root: Path, small_pair, names) -> Path:
@@ -56,7 +56,7 @@ def test_an_unreadable_frame_is_reported_and_skipped(run_lsn, model_args, small_
     code, text, err = run_lsn("infer", "--folder", root, "--out", out, *model_args)
     assert code == 1
     assert "[2/3] b: 48 x 64 (H x W)" in text
-    lines = err.strip().splitlines()
+    lines = [line for line in err.strip().splitlines() if "withholds the confidence" not in line]
     assert lines[0].startswith("lsn infer: skipped: frame 'a': right: cannot read")
     assert lines[1].startswith("lsn infer: skipped: frame 'c': left: cannot read")
     assert lines[2] == "lsn infer: 2 of 3 frames skipped for bad input: 'a', 'c'"

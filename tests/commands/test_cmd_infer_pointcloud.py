@@ -16,7 +16,7 @@ MAX_DEPTH = 80.0
 
 @pytest.mark.slow
 @needs_shared_data("kitti_object/training")
-def test_pointcloud_round_trip_on_a_kitti_frame(run_lsn, tmp_path):
+def test_pointcloud_round_trip_on_a_kitti_frame(measured, run_lsn, tmp_path):
     base = DATA / "kitti_object" / "training"
     left, right = base / "image_2" / "000000.png", base / "image_3" / "000000.png"
     scan, calib = base / "velodyne" / "000000.bin", base / "calib" / "000000.txt"

@@ -65,6 +65,37 @@ def test_las_round_trip(tmp_path, scan):
     np.testing.assert_allclose(got[:, 3], intensity, atol=2e-5)
 
 
+def test_las_utm_coordinates_keep_their_millimetres(tmp_path):
+    """A georeferenced scan (UTM: x ~ 500 km, y ~ 5,400 km, where float32 steps by 0.5 m)
+    read with an origin near it: subtracted in float64, so each 1 mm-scaled point survives
+    to < 1 mm; without an origin the loss is warned of, with an origin to give."""
+    laspy = require_module("laspy", "las")
+    from lsn.errors import InputWarning
+    from lsn.lidar_files import read_scan
+
+    rng = np.random.default_rng(1)
+    local = np.round(rng.uniform(-50, 50, (100, 3)), 3)          # 1 mm steps
+    origin = np.array([500000.0, 5400000.0, 300.0])
+    xyz = origin + local + [0.123, 0.456, 0.0]                    # x=500000.123, y=5400000.456
+    header = laspy.LasHeader(point_format=1, version="1.2")
+    header.scales = np.array([0.001, 0.001, 0.001])
+    header.offsets = origin
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    las.intensity = np.zeros(100, np.uint16)
+    las.write(str(tmp_path / "utm.las"))
+    got = read_scan(tmp_path / "utm.las", origin=origin)
+    assert got.dtype == np.float32
+    assert np.abs(got[:, :3].astype(np.float64) - (xyz - origin)).max() < 1e-3
+    with pytest.warns(InputWarning, match=r"coordinates reach 54000\d\d m, where float32 steps "
+                                          r"by 0.5 m: give an origin .* e.g. \(4999\d\d\.0, "):
+        far = read_scan(tmp_path / "utm.las")
+    assert np.abs(far[:, :3].astype(np.float64) - xyz).max() > 0.1  # what float32 loses
+    with pytest.raises(ValueError, match=r"origin: expected 3 finite numbers \(x, y, z, m\), "
+                                         r"got \(1, 2\)"):
+        read_scan(tmp_path / "utm.las", origin=(1, 2))
+
+
 def test_a_missing_library_names_its_extra(tmp_path, monkeypatch):
     (tmp_path / "scan.pcd").write_text("not read")
     monkeypatch.setitem(sys.modules, "pypcd4", None)  # import fails

@@ -7,6 +7,7 @@ import torch
 from safetensors.torch import save_file
 
 import lsn
+from lsn.pipeline.confidence_domain import measuring
 from lsn.classical.base import ClassicalDisparity
 from lsn.merging.base import CLASSICAL, FILL, NETWORK
 from lsn.merging.evidence import FEATURES, LIDAR_REACH, evidence
@@ -150,8 +151,9 @@ def test_fuse_with_a_learned_merge_reports_its_probability(tmp_path):
     net = MergeNet()
     path = tmp_path / "merge.safetensors"
     save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(path))
-    result = lsn.fuse(left, right, lidar, merge={"type": "learned", "weights": str(path)},
-                      return_details=True, **KW)
+    with measuring():  # a merge of the user's own: outside it, its confidence is withheld
+        result = lsn.fuse(left, right, lidar, merge={"type": "learned", "weights": str(path)},
+                          return_details=True, **KW)
     assert result.confidence.shape == lidar.shape
     assert 0 <= result.confidence.min() and result.confidence.max() <= 1
     took = result.source == CLASSICAL
