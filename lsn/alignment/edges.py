@@ -1,13 +1,18 @@
 """The edge term of the check (Levinson, Thrun, "Automatic Online Calibration of Cameras and
 Lasers", RSS 2013): depth discontinuities of the scan should land on image edges.
 
-:func:`scan_discontinuities` weighs each point by how much nearer it is than its neighbours
-along the sweep, ``D_i = max(r_{i-1} - r_i, r_{i+1} - r_i, 0) ** 0.5`` (r the range, m; the
-points in the order the scanner wrote them, as KITTI's ``.bin`` files and ROS drivers keep
-them). :func:`edge_map` is the image's gradient magnitude, normalised and spread with a decay
-(a pixel near an edge scores nearly as high as one on it), so that the score is smooth in the
-extrinsic. :func:`edge_score` is ``sum_i D_i E(p_i) / sum_i D_i`` over the points that land in
-the image: 1 when every discontinuity lies on a strong edge.
+:func:`scan_discontinuities` weighs each point by how much nearer the camera it is than its
+neighbours beside it in the image, ``D_i = max(r_left - r_i, r_right - r_i, 0) ** 0.5`` (r the
+distance from the camera, m). Levinson takes the neighbours along the sweep, from the order the
+scanner wrote the points; that order is lost in a cloud re-saved by a filter, a Livox or Ouster
+driver's or an Open3D ``.pcd``, so here they are found where the points land in the image: the
+nearest point to the left and to the right, a row counting :data:`ROW_WEIGHT` times a column so
+that the neighbours come from the same scan line (a Velodyne's lines lie 4-25 px apart on a
+KITTI image, its points 1-2 px apart along them), within :data:`NEIGHBOUR_REACH`. The result
+does not depend on the points' order. :func:`edge_map` is the image's gradient magnitude,
+normalised and spread with a decay (a pixel near an edge scores nearly as high as one on it), so
+that the score is smooth in the extrinsic. :func:`edge_score` is ``sum_i D_i E(p_i) / sum_i D_i``
+over the points that land in the image: 1 when every discontinuity lies on a strong edge.
 """
 
 from __future__ import annotations
@@ -24,13 +29,42 @@ REACH = 4
 LEAST_JUMP = 0.3
 """m: a point is an edge point when it is at least this much nearer than a neighbour."""
 
+ROW_WEIGHT = 4.0
+"""How many columns a row of difference counts as when a point's neighbours are found: a point
+of the next scan line (4 px or more above or below) is then farther than one 16 px along the
+same line."""
 
-def scan_discontinuities(points: np.ndarray) -> np.ndarray:
-    """(N,) float64 D_i of (N, 3+) points (see the module); 0 below :data:`LEAST_JUMP`."""
-    r = np.linalg.norm(np.asarray(points, np.float64)[:, :3], axis=1)
-    before = np.concatenate([[r[0]], r[:-1]]) - r
-    after = np.concatenate([r[1:], [r[-1]]]) - r
-    jump = np.maximum(np.maximum(before, after), 0.0)
+NEIGHBOUR_REACH = 1.0
+"""deg (of the camera's view, through its focal length; 12.6 px on KITTI): the farthest a
+neighbour may be, rows weighted by :data:`ROW_WEIGHT`. Past a gap this wide (the sky, a window,
+the image's border) a point has no neighbour on that side."""
+
+NEIGHBOURS = 8
+"""How many nearest points are looked at for the one to the left and the one to the right."""
+
+
+def scan_discontinuities(cols: np.ndarray, rows: np.ndarray, ranges: np.ndarray, focal: float
+                         ) -> np.ndarray:
+    """(N,) float64 D_i (see the module) of N points seen at ``cols``, ``rows`` (px, (N,)
+    floats: where the camera sees them, inside the image or not) at ``ranges`` (N,) m from the
+    camera, with the camera's ``focal`` length (px); 0 below :data:`LEAST_JUMP`."""
+    from scipy.spatial import cKDTree
+
+    cols, rows, ranges = (np.asarray(x, np.float64) for x in (cols, rows, ranges))
+    if cols.size < 2:
+        return np.zeros(cols.size)
+    where = np.column_stack([cols, ROW_WEIGHT * rows])
+    reach = focal * np.radians(NEIGHBOUR_REACH)
+    distance, index = cKDTree(where).query(where, k=min(NEIGHBOURS, cols.size - 1) + 1,
+                                           distance_upper_bound=reach)
+    found = np.isfinite(distance[:, 1:])            # the first is the point itself
+    index = np.where(found, index[:, 1:], 0)
+    step = cols[index] - cols[:, None]
+    jump = np.zeros(cols.size)
+    for side in (step < 0, step > 0):               # the nearest to the left, to the right
+        candidates = found & side
+        nearest = index[np.arange(cols.size), candidates.argmax(axis=1)]
+        jump = np.maximum(jump, np.where(candidates.any(axis=1), ranges[nearest] - ranges, 0.0))
     return np.where(jump >= LEAST_JUMP, np.sqrt(jump), 0.0)
 
 
