@@ -201,8 +201,12 @@ def test_a_raw_scan_with_its_calibration_equals_its_projected_maps(pair):
 
     left, right, _ = pair
     calib, points = _rig_and_scan()
-    maps = lidar_disparity_maps(torch.from_numpy(points[:, :3]).double(), calib, 64, 128)
-    assert (maps[0] > 0).sum() > 300
+    scan = torch.from_numpy(points[:, :3]).double()
+    maps = lidar_disparity_maps(scan, calib, 64, 128)
+    # identity T_velo_to_cam: the Lidar sits at the left camera's centre, so nothing is hidden
+    # from the left view (lsn.data.visibility): it keeps every point the z-buffer keeps
+    kept = lidar_disparity_maps(scan, calib, 64, 128, remove_hidden=False)[0]
+    assert (maps[0] > 0).sum() == (kept > 0).sum() > 300
     by_maps = lsn.fuse(left, right, maps[0][0].float().numpy(), maps[1][0].float().numpy(),
                        **KW)
     by_points = lsn.fuse(left, right, points, calibration=calib, **KW)

@@ -35,8 +35,8 @@ from torch import Tensor
 from lsn.checks import check_floating, check_tensor
 from lsn.data.calibration import Calibration
 from lsn.data.kitti_constants import HDL64_BEAM_ELEVATIONS, KITTI_LINES, KITTI_SEAM_AZIMUTH
-from lsn.data.visibility import (HIDDEN_MARGIN_PX, HIDDEN_MARGIN_REL, HIDDEN_RADIUS,
-                                 remove_hidden_points)
+from lsn.data.visibility import (HIDDEN_DEPTH_RATIO, HIDDEN_MIN_STRIP, remove_hidden_points,
+                                 scan_radius)
 from lsn.errors import InputError, InputTypeError, warn_input
 from lsn.sides import Side
 
@@ -326,11 +326,22 @@ class LidarProjection:
                 f"{low:.3g} to {high:.3g} m) of {self.points} points; the rest is projected")
 
 
+def lidar_offset(calibration: Calibration, view: Side = "left") -> float:
+    """The Lidar's distance from ``view``'s camera centre, metres: the norm of the Lidar's
+    origin in that camera's frame, ``P[:, :3]^-1 (P T)[:, 3]`` (``P`` the view's projection,
+    ``T`` the Lidar-to-rectified transform). 0 when the points are given in that camera's
+    frame (identity ``T``, left view). KITTI: 0.29 m from the left colour camera, 0.55 m
+    from the right one."""
+    projection = calibration.projection(view)
+    origin = np.linalg.solve(projection[:, :3], calibration.lidar_projection(view)[:, 3])
+    return float(np.linalg.norm(origin))
+
+
 @_accepts_numpy("points")
 def project_lidar(points: Tensor, calibration: Calibration, height: int, width: int,
                   view: Side = "left", *, remove_hidden: bool = True,
-                  min_depth: float = MIN_DEPTH, radius: int = HIDDEN_RADIUS,
-                  margin_px: float = HIDDEN_MARGIN_PX, margin_rel: float = HIDDEN_MARGIN_REL
+                  min_depth: float = MIN_DEPTH, radius: int | None = None,
+                  depth_ratio: float = HIDDEN_DEPTH_RATIO, min_strip: float = HIDDEN_MIN_STRIP
                   ) -> LidarProjection:
     """A Lidar scan to one view's disparity map, with the count of what was dropped.
 
@@ -340,14 +351,20 @@ def project_lidar(points: Tensor, calibration: Calibration, height: int, width: 
     px (the frame is never refused for them: :func:`lidar_to_disparity` warns). The
     nearest point wins each pixel (:func:`zbuffer`); with ``remove_hidden`` the points that
     nearer points around them hide (seen through a foreground object from the Lidar's
-    offset position) are then removed (:func:`lsn.data.visibility.hidden_points`, with
-    ``radius`` px, ``margin_px`` px and ``margin_rel``).
+    offset position) are then removed (:func:`lsn.data.visibility.hidden_points`: a
+    neighbour within ``radius`` px nearer by more than ``depth_ratio`` that opens a
+    see-through strip of ``min_strip`` windows, with the rig's ``doffs`` and this view's
+    :func:`lidar_offset` over the baseline).
 
     Args:
         points: (N, 3) or (N, 4) Lidar points, metres, torch or NumPy.
         calibration: the rig; height, width: the image, px; view: ``"left"`` or ``"right"``.
         remove_hidden: False keeps every point the z-buffer keeps.
         min_depth: metres, >= 0.
+        radius: px, the hidden-point window; None (the default): the scan's own spacing in
+            this image (:func:`lsn.data.visibility.scan_radius` of the projected points).
+        depth_ratio: >= 1, how much farther than a neighbour a hidden point is.
+        min_strip: >= 0, the narrowest see-through strip removed, in window radii.
 
     Returns:
         :class:`LidarProjection` (its ``disparity`` a NumPy array if ``points`` was one).
@@ -371,9 +388,11 @@ def project_lidar(points: Tensor, calibration: Calibration, height: int, width: 
     disparity_map = depth_to_disparity(depth_map, focal, baseline, doffs).to(torch.float32)
     hidden = 0
     if remove_hidden:
-        disparity_map, hidden = remove_hidden_points(disparity_map, radius=radius,
-                                                     margin_px=margin_px,
-                                                     margin_rel=margin_rel)
+        if radius is None:
+            radius = scan_radius(uv[keep])
+        disparity_map, hidden = remove_hidden_points(
+            disparity_map, radius=radius, depth_ratio=depth_ratio, min_strip=min_strip,
+            offset_ratio=lidar_offset(calibration, view) / baseline, doffs=doffs)
     span = None
     if bool(dropped.any()):
         span = (float(depth[dropped].min()), float(depth[dropped].max()))
@@ -385,9 +404,9 @@ def project_lidar(points: Tensor, calibration: Calibration, height: int, width: 
 
 def lidar_to_disparity(points: Tensor, calibration: Calibration, height: int, width: int,
                        view: Side = "left", *, remove_hidden: bool = True,
-                       min_depth: float = MIN_DEPTH, radius: int = HIDDEN_RADIUS,
-                       margin_px: float = HIDDEN_MARGIN_PX,
-                       margin_rel: float = HIDDEN_MARGIN_REL) -> Tensor:
+                       min_depth: float = MIN_DEPTH, radius: int | None = None,
+                       depth_ratio: float = HIDDEN_DEPTH_RATIO,
+                       min_strip: float = HIDDEN_MIN_STRIP) -> Tensor:
     """The Lidar disparity map ``D^s`` of one view: (1, H, W) float32 pixels, 0 = no point.
 
     ``d = P T S`` with the view's projection, nearest point per pixel, ``D = B f / d``,
@@ -398,7 +417,7 @@ def lidar_to_disparity(points: Tensor, calibration: Calibration, height: int, wi
     """
     projection = project_lidar(points, calibration, height, width, view,
                                remove_hidden=remove_hidden, min_depth=min_depth,
-                               radius=radius, margin_px=margin_px, margin_rel=margin_rel)
+                               radius=radius, depth_ratio=depth_ratio, min_strip=min_strip)
     _warn_dropped([projection], min_depth)
     return projection.disparity
 
@@ -414,14 +433,14 @@ def _warn_dropped(projections: list[LidarProjection], min_depth: float) -> None:
 
 def lidar_disparity_maps(points: Tensor, calibration: Calibration, height: int, width: int,
                          *, remove_hidden: bool = True, min_depth: float = MIN_DEPTH,
-                         radius: int = HIDDEN_RADIUS, margin_px: float = HIDDEN_MARGIN_PX,
-                         margin_rel: float = HIDDEN_MARGIN_REL) -> tuple[Tensor, Tensor]:
+                         radius: int | None = None, depth_ratio: float = HIDDEN_DEPTH_RATIO,
+                         min_strip: float = HIDDEN_MIN_STRIP) -> tuple[Tensor, Tensor]:
     """``(D_l^s, D_r^s)``: the left and right Lidar disparity maps, each (1, H, W) float32,
     each projected with :func:`project_lidar` (so hidden points are removed in each view,
     by default); one warning counts the returns dropped as too near. NumPy points give
     NumPy maps."""
     kwargs = dict(remove_hidden=remove_hidden, min_depth=min_depth, radius=radius,
-                  margin_px=margin_px, margin_rel=margin_rel)
+                  depth_ratio=depth_ratio, min_strip=min_strip)
     views = [project_lidar(points, calibration, height, width, view, **kwargs)
              for view in ("left", "right")]
     _warn_dropped(views, min_depth)

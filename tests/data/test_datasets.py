@@ -225,7 +225,10 @@ def test_folder_with_points_and_a_calibration(tmp_path):
     left, right = lidar_disparity_maps(torch.from_numpy(points), calib, H, W)
     torch.testing.assert_close(s["lidar_left"], left)
     torch.testing.assert_close(s["lidar_right"], right)
-    assert int((s["lidar_left"] > 0).sum()) > 50 and s["baseline"] == pytest.approx(0.4)
+    # identity T_velo_to_cam: the Lidar at the left camera's centre hides nothing from it
+    kept = lidar_disparity_maps(torch.from_numpy(points), calib, H, W, remove_hidden=False)[0]
+    assert int((s["lidar_left"] > 0).sum()) == int((kept > 0).sum()) > 50
+    assert s["baseline"] == pytest.approx(0.4)
     assert int((StereoFolder(tmp_path, lidar="none")[0]["lidar_left"] > 0).sum()) == 0
     (tmp_path / "calib.txt").unlink()
     with pytest.raises(FileNotFoundError, match="has Lidar points but no calibration"):
