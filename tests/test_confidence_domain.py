@@ -14,6 +14,7 @@ from lsn.pipeline import confidence_domain
 from lsn.pipeline.confidence_domain import network_digest, setting, withheld
 from lsn.pipeline.fusion import CLASSICAL_MATCHER, GUIDE_LIDAR, MERGE, MODEL
 from model_tiny import tiny_model
+from pairs import shifted_pair
 
 
 def _defaults(net, **changed):
@@ -72,12 +73,11 @@ def test_the_shipped_defaults_are_measured_and_hold():
     assert max(records["defaults"]["ece"].values()) <= confidence_domain.MAX_ECE
 
 
-def _pair():
-    rng = np.random.default_rng(0)
-    left = rng.integers(0, 256, (32, 64, 3), dtype=np.uint8)
-    right = np.roll(left, -3, axis=1)
-    lidar = np.zeros((32, 64), np.float32)
-    lidar[::4, ::5] = 3.0
+def _pair(height=32, width=64):
+    """A textured pair 3 px apart and a sparse Lidar map of that disparity."""
+    left, right, truth = shifted_pair(3, height, width)
+    lidar = np.zeros_like(truth)
+    lidar[::4, 5::5] = truth[::4, 5::5]
     return left, right, lidar
 
 
@@ -136,11 +136,7 @@ def test_the_shipped_merge_says_what_it_was_fitted_for():
 def test_fuse_at_its_defaults_gives_the_confidence_and_withholds_the_blend():
     """The shipped network at lsn.fuse's defaults: a confidence, no warning; without a
     matcher the blend, measured and not calibrated (ECE 0.44 on tune), is withheld."""
-    rng = np.random.default_rng(0)
-    left = rng.integers(0, 256, (48, 160, 3), dtype=np.uint8)
-    right = np.roll(left, -3, axis=1)
-    lidar = np.zeros((48, 160), np.float32)
-    lidar[::4, ::5] = 3.0
+    left, right, lidar = _pair(48, 160)
     kw = dict(progress=False, return_details=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

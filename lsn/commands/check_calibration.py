@@ -27,8 +27,7 @@ FRAMES = 10
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from lsn.commands.frames import add_rig_options
-    from lsn.recordings.bag import PAIR_TOLERANCE, SCAN_TOLERANCE
+    from lsn.commands.frames import add_bag_tolerances, add_rig_options
 
     parser.add_argument("--left", default=None,
                         help="the left image (rectified, or raw with --rig); with --bag its topic")
@@ -46,12 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=None, metavar="N",
                         help=f"with --folder or --bag: how many frames to check, spread evenly "
                         f"over the recording (default {FRAMES}; at least 2)")
-    parser.add_argument("--pair-tolerance", type=float, default=PAIR_TOLERANCE, metavar="S",
-                        help=f"with --bag: the most a right image's stamp may differ from the "
-                        f"left's, s (default {PAIR_TOLERANCE})")
-    parser.add_argument("--scan-tolerance", type=float, default=SCAN_TOLERANCE, metavar="S",
-                        help=f"with --bag: the most a scan's stamp may differ from the pair's, s "
-                        f"(default {SCAN_TOLERANCE})")
+    add_bag_tolerances(parser)
     parser.add_argument("--calib", default=None,
                         help="a rectified calibration (KITTI's files or lsn's format)")
     add_rig_options(parser)

@@ -4,6 +4,7 @@ argument."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from dataclasses import dataclass
 from typing import Callable
@@ -81,6 +82,19 @@ def folder_frames(root: Path, cameras=(2, 3)) -> list[Frame]:
         raise UsageError(f"--folder: no pairs under {str(root)!r}: expected left/NAME.png and "
                          "right/NAME.png with the same names")
     return frames
+
+
+def add_bag_tolerances(parser: argparse.ArgumentParser) -> None:
+    """``--pair-tolerance`` and ``--scan-tolerance``: how a recording's messages are paired
+    by stamp (:func:`lsn.recordings.bag.bag_frames`), s."""
+    from lsn.recordings.bag import PAIR_TOLERANCE, SCAN_TOLERANCE
+
+    parser.add_argument("--pair-tolerance", type=float, default=PAIR_TOLERANCE, metavar="S",
+                        help="with --bag: the most a right image's stamp may differ from the "
+                        f"left's, s (default {PAIR_TOLERANCE:g})")
+    parser.add_argument("--scan-tolerance", type=float, default=SCAN_TOLERANCE, metavar="S",
+                        help="with --bag: the most a scan's stamp may differ from the pair's, s "
+                        f"(default {SCAN_TOLERANCE:g}: half a 10 Hz sweep)")
 
 
 def add_rig_options(parser) -> None:

@@ -75,15 +75,14 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from lsn.commands import UsageError, add_runtime_options, apply_runtime_options
-from lsn.commands.frames import (Frame, LoadedFrame, add_rig_options, existing, folder_frames,
-                                 load_frame, rig_from_args)
+from lsn.commands.frames import (Frame, LoadedFrame, add_bag_tolerances, add_rig_options,
+                                 existing, folder_frames, load_frame, rig_from_args)
 from lsn.commands.model_options import (add_model_options, check_model_options,
                                         load_model_from_args)
 from lsn.commands.outputs import OUTPUT_KINDS, CloudOptions, outputs_complete, write_outputs
 from lsn.errors import ConfidenceWithheld, InputError, InputWarning, size_text
 from lsn.io import PNG_MAX
 from lsn.metrics import MAX_DEPTH
-from lsn.recordings.bag import PAIR_TOLERANCE, SCAN_TOLERANCE
 
 NAME = "infer"
 HELP = "dense disparity (and depth) for a stereo pair or a folder, with optional Lidar"
@@ -113,12 +112,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --bag: the left camera's Image or CompressedImage topic")
     parser.add_argument("--right", dest="right_topic", default=None, metavar="TOPIC",
                         help="with --bag: the right camera's topic")
-    parser.add_argument("--pair-tolerance", type=float, default=PAIR_TOLERANCE, metavar="S",
-                        help="with --bag: the most a right image's stamp may differ from the "
-                        f"left's, s (default {PAIR_TOLERANCE:g})")
-    parser.add_argument("--scan-tolerance", type=float, default=SCAN_TOLERANCE, metavar="S",
-                        help="with --bag: the most a scan's stamp may differ from the pair's, s "
-                        f"(default {SCAN_TOLERANCE:g}: half a 10 Hz sweep)")
+    add_bag_tolerances(parser)
     parser.add_argument("--bit-depth", type=int, default=None, metavar="BITS",
                         help="with --bag: the bits of the cameras' 16-bit images (mono16, "
                         "rgb16, 16-bit Bayer or PNG), e.g. 12: each is divided by 2^BITS - 1 "
