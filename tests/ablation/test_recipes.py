@@ -56,8 +56,11 @@ def test_a_row_differs_from_its_tables_reference_in_its_factor_alone(row, factor
 def test_the_tables_share_the_data_and_the_schedule_but_for_the_start_and_the_steps():
     table4 = run_spec(shipped_spec("ablation-table4-full"))
     table5 = run_spec(shipped_spec("ablation-table5-all"))
-    assert table4.data == table5.data and table4.data.lidar
-    assert (table4.train.steps, table5.train.steps) == (800, 1500)  # from a start / from init
+    # Tables 5, 6 and plane drop Middlebury from the mix (issue 41: no Lidar there, so the
+    # lidar row would get no loss on a third of its steps): the rest of the data is Table 4's
+    assert table4.data.model_copy(update={"mix": table5.data.mix}) == table5.data
+    assert [p.dataset for p in table5.data.mix] == ["synthetic"] and table5.data.lidar
+    assert (table4.train.steps, table5.train.steps) == (800, 1500)  # both from neutral-supervised
     assert table4.model.feedback.mode == "full" and table5.model.feedback.mode == "type1"
     neutral = run_spec(shipped_spec("ablation-neutral-supervised"))
     assert neutral.model.loss.lidar is None and not neutral.data.lidar  # never a Lidar

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Issue 41: the runs of Tables 5, 6 and the plane row, one table after the other, each from
+# the supervised neutral start (tables.sh says why). Resumable: run it again (same command)
+# and every run goes on from its last.pt; finished runs only re-export their weights.
+#
+#   cd /work/main && setsid nohup pretraining/ablations/run-issue41.sh \
+#       > pretraining/ablations/run-issue41.nohup.log 2>&1 &
+#
+# setsid makes the script the leader of its own process group (PGID = its PID), so the whole
+# tree (this script, tables.sh, xargs, the lsn train runs) pauses and resumes at once:
+#
+#   kill -STOP -- -PGID     # pause every run (e.g. while timing something)
+#   kill -CONT -- -PGID     # resume
+#
+# (kill -STOP PID on this script alone would pause the script, not the runs doing the work.)
+# Each table's output: pretraining/ablations/<table>.nohup.log; each run's:
+# pretraining/ablations/<table>/neutral-supervised/<row>-seed<s>.log and its log.jsonl.
+# JOBS, THREADS, LSN, START, PYTHON: as tables.sh takes them (defaults 2, 1, .venv/bin/lsn).
+set -uo pipefail
+cd "$(dirname "$0")/../.."
+export JOBS=${JOBS:-2} THREADS=${THREADS:-1} LSN=${LSN:-.venv/bin/lsn}
+failed=()
+for table in table5 table6 plane; do
+    echo "run-issue41.sh: $table from $(date -u +%FT%TZ)"
+    if pretraining/ablations/tables.sh "$table" > "pretraining/ablations/$table.nohup.log" 2>&1
+    then
+        echo "run-issue41.sh: $table done $(date -u +%FT%TZ)"
+    else
+        echo "run-issue41.sh: $table failed, see pretraining/ablations/$table.nohup.log"
+        failed+=("$table")
+    fi
+done
+[ ${#failed[@]} -eq 0 ] || { echo "run-issue41.sh: failed: ${failed[*]}"; exit 1; }
+echo "run-issue41.sh: all done"
