@@ -306,3 +306,16 @@ def test_kept_points_are_the_verify_pass_without_running_it_again(pair, monkeypa
     assert calls == []
     np.testing.assert_array_equal(result.kept_left, want)
     assert 0 < want.sum() < (lidar > 0).sum()
+
+
+def test_the_matcher_runs_on_the_device_of_the_call():
+    """fuse(device=...) reaches the census SGM (its spec leaves the device open), a device the
+    spec names is kept, and a matcher without one (SGBM) is built as it is (issue 39)."""
+    import torch
+
+    from lsn.pipeline.fusion import _matcher_on
+
+    assert _matcher_on("census-sgm", torch.device("cpu")).spec.device == "cpu"
+    named = _matcher_on({"type": "census-sgm", "device": "cuda:1"}, torch.device("cpu"))
+    assert named.spec.device == "cuda:1"
+    assert type(_matcher_on("sgbm", torch.device("cpu"))).__name__ == "SGBM"

@@ -42,6 +42,7 @@ from lsn.io import to_uint8
 from lsn.data.segments import superpixels
 from lsn.random_state import seeded
 from lsn.config.registries import CLASSICAL, MERGES
+from lsn.config.spec import resolve_spec
 from lsn.classical.sgbm import sgbm
 
 if TYPE_CHECKING:
@@ -299,7 +300,6 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
     if guide_lidar not in GUIDE_LIDARS:
         raise InputError(f"guide_lidar: expected one of {', '.join(GUIDE_LIDARS)}, got "
                          f"{guide_lidar!r}")
-    matcher = None if classical is None else CLASSICAL.build(classical)
     merger = merge if callable(merge) else MERGES.build(merge)
     if calibration is not None:
         if lidar_left is None or lidar_right is not None:
@@ -312,6 +312,7 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
         dev = next(model.parameters()).device
     else:
         dev = default_device() if device is None else torch.device(device)
+    matcher = None if classical is None else _matcher_on(classical, dev)
     with seeded(seed, dev):  # random weights (pretrained=False); the caller's state is kept
         net = model if isinstance(model, torch.nn.Module) else create_model(
             model, pretrained=True if pretrained is None else pretrained).to(dev)
@@ -388,6 +389,16 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
                       kept_left=kept, classical=classical_maps,
                       source=resize_nearest(merged.source, size), range=chosen,
                       records=records, lidar_contradicted=contradicted)
+
+
+def _matcher_on(classical: Any, device: torch.device) -> Any:
+    """The classical matcher of ``classical`` (a :data:`lsn.CLASSICAL` name, spec or dict),
+    on the network's ``device`` where its spec has a ``device`` it leaves open (census-sgm:
+    None), so that ``fuse(device="cpu")`` matches on the CPU with a GPU present."""
+    spec = resolve_spec(CLASSICAL, classical)
+    if "device" in type(spec).model_fields and spec.device is None:
+        spec = spec.model_copy(update={"device": str(device)})
+    return CLASSICAL.build(spec)
 
 
 def _scoring(merger: Any, score: bool) -> dict[str, bool]:
