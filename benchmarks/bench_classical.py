@@ -6,13 +6,18 @@ projected as the guidance, 375 x 1242, 192 disparities) it times, in one process
 - OpenCV SGBM on the grey pair (3-way, block 5: the usual KITTI baseline), once per run;
 - ``census-sgm`` with guidance, 4 and 8 paths, the whole call: the left view (what
   :func:`lsn.fuse` asks for; the right one is found too, for the check, without its
-  confidence) and both views, and stage by stage for the default (census, cost volume,
-  guidance, aggregation, both winners, speckle filter: each stage's function timed by
-  cProfile in one call);
+  confidence) and both views, at its default backend (numba on the CPU where it is
+  importable; :attr:`CensusSGM.backend`);
+- the default's left view by each backend, compiled (numba) and torch, in alternating calls
+  (numba, torch, numba, ...: the machine's load falls on both alike), with the ratio of the
+  medians; and stage by stage for each (census, cost volume, guidance, aggregation, both
+  winners, speckle filter: each stage's function timed by cProfile in one call; numba's
+  cost volume includes its census, its aggregation both winners);
 
 each the median of ``--repeats`` runs after a warm-up, with the ratio to SGBM's median, and
 the process's peak resident memory after each configuration (its growth is what the
-matcher took at most). Without the shared data a synthetic textured pair of that size
+matcher took at most). The numba kernels run on torch's ``--threads`` (at most
+``NUMBA_NUM_THREADS``). Without the shared data a synthetic textured pair of that size
 stands in.
 
     python benchmarks/bench_classical.py --threads 2
@@ -67,6 +72,20 @@ def median_seconds(call: Callable[[], object], repeats: int) -> float:
     return statistics.median(times)
 
 
+def alternating(calls: dict[str, Callable[[], object]], repeats: int) -> dict[str, list[float]]:
+    """Seconds of each of ``calls``, called in turn ``repeats`` times (after a warm-up of
+    each: numba compiles, or loads its cache, on the first call)."""
+    for call in calls.values():
+        call()
+    times: dict[str, list[float]] = {name: [] for name in calls}
+    for _ in range(repeats):
+        for name, call in calls.items():
+            start = time.perf_counter()
+            call()
+            times[name].append(time.perf_counter() - start)
+    return times
+
+
 def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
@@ -81,10 +100,13 @@ def opencv_sgbm(max_disparity: int) -> cv2.StereoSGBM:
                                  0, 10, 100, 2, cv2.STEREO_SGBM_MODE_SGBM_3WAY)
 
 
-STAGES = {"census": "census", "cost volume": "census_cost", "guidance": "guide",
-          "aggregation": "aggregate", "winners": "winner", "speckle filter": "_speckles"}
-"""Stage -> the function of lsn.classical.census_sgm that does it (``census_cost`` calls
-``census``: the cost volume's row is its time without the censuses')."""
+STAGES = {"census": ("census",), "cost volume": ("census_cost",), "guidance": ("guide",),
+          "aggregation": ("aggregate", "aggregate_and_pick"), "winners": ("winner",),
+          "speckle filter": ("_speckles",)}
+"""Stage -> the functions of lsn.classical.census_sgm (torch) and census_sgm_numba that do
+it (torch's ``census_cost`` calls ``census``: the cost volume's row is its time without the
+censuses'; numba's ``census_cost`` makes its own, and its ``aggregate_and_pick`` finds both
+winners)."""
 
 
 def stages(matcher: CensusSGM, left: np.ndarray, right: np.ndarray, lidar: np.ndarray,
@@ -102,7 +124,8 @@ def stages(matcher: CensusSGM, left: np.ndarray, right: np.ndarray, lidar: np.nd
     out = {}
     for stage, function in STAGES.items():
         out[stage] = sum(ct for (path, _, name), (_, _, _, ct, _) in stats.items()
-                         if name == function and path.endswith("census_sgm.py"))
+                         if name in function and path.endswith(("census_sgm.py",
+                                                                 "census_sgm_numba.py")))
     out["cost volume"] -= out["census"]
     out["whole call (profiled)"] = whole
     return out
@@ -133,13 +156,26 @@ def main(argv: list[str] | None = None) -> str:
         for name, call in (("left view (lsn.fuse's call)", matcher), ("both views", matcher.pair)):
             seconds = median_seconds(lambda: call(left, right, args.max_disparity, lidar),
                                      args.repeats)
-            lines.append(f"| census-sgm, {paths} paths, guided, {name} | {seconds:.3f} | "
-                         f"{seconds / reference:.1f} | {peak_mb():.0f} |")
-    default = CensusSGM()
-    lines += ["", f"Stages of the default census-sgm ({default.spec.paths} paths), one left-view "
-              "call under cProfile:", "", "| stage | seconds |", "| --- | --- |"]
-    for name, seconds in stages(default, left, right, lidar, args.max_disparity).items():
-        lines.append(f"| {name} | {seconds:.3f} |")
+            lines.append(f"| census-sgm ({matcher.backend}), {paths} paths, guided, {name} | "
+                         f"{seconds:.3f} | {seconds / reference:.1f} | {peak_mb():.0f} |")
+    backends = {b: CensusSGM(backend=b) for b in ("numba", "torch")
+                if b == "torch" or CensusSGM().backend == "numba"}
+    times = alternating({b: lambda m=m: m(left, right, args.max_disparity, lidar)
+                         for b, m in backends.items()}, args.repeats)
+    torch_median = statistics.median(times["torch"])
+    lines += ["", f"The default census-sgm's left view by backend, {args.repeats} alternating "
+              "calls each:", "", "| backend | median, s | min-max, s | x torch |",
+              "| --- | --- | --- | --- |"]
+    for b, seconds in times.items():
+        lines.append(f"| {b} | {statistics.median(seconds):.3f} | {min(seconds):.3f}-"
+                     f"{max(seconds):.3f} | {statistics.median(seconds) / torch_median:.2f} |")
+    lines += ["", f"Stages of the default census-sgm ({backends['torch'].spec.paths} paths), one "
+              "left-view call under cProfile:", "", "| stage | " + " | ".join(
+                  f"{b}, s" for b in backends) + " |", "|" + " --- |" * (len(backends) + 1)]
+    profiles = {b: stages(m, left, right, lidar, args.max_disparity) for b, m in backends.items()}
+    for name in profiles["torch"]:
+        lines.append(f"| {name} | " + " | ".join(f"{p[name]:.3f}" for p in profiles.values())
+                     + " |")
     lines.append(f"\n(process peak RSS before the matchers: {base_mb:.0f} MB)")
     text = "\n".join(lines)
     print(text)

@@ -3,7 +3,9 @@
 The strongest classical Lidar-stereo fusion a stereo engineer builds in an afternoon, and
 the classical partner of :func:`lsn.fuse`. Written in torch (CPU or GPU, the images' device
 chosen by ``device``), the cost volume as ``(H, W, D)`` int16 with the disparity axis last,
-and no loop over pixels, only over the scan line:
+and no loop over pixels, only over the scan line; on a CPU the same steps compiled by numba
+(:mod:`lsn.classical.census_sgm_numba`, ``backend``: bit for bit the same integers and
+float32 maps, about 3x faster on two cores), this torch code the reference and the GPU path:
 
 1. **Census cost.** Each pixel of the grey image gets a ``census_height x census_width``
    census: one bit per neighbour, set where the neighbour is darker than the centre (the
@@ -38,7 +40,8 @@ The cost, the penalties and the guidance are fixed-point: one unit of cost is
 (each ``L_r`` is at most ``C + P2``). Memory: ``H W D`` int16 cells for the cost (reused
 as the winners' workspace), as many for the aggregate (the right view reads it in place):
 a KITTI frame at 192 disparities about 0.4 GB, and the censuses as float32 signs, 62 x 4
-bytes a pixel per view (0.23 GB) while the cost is built.
+bytes a pixel per view (0.23 GB) while the cost is built (numba: the same two volumes, the
+censuses as 8 bytes a pixel; numba itself holds about 0.15 GB once loaded).
 
 Example:
     >>> rng = np.random.default_rng(0)
@@ -50,7 +53,9 @@ Example:
 
 from __future__ import annotations
 
+import functools
 import math
+from types import ModuleType
 from typing import Any, Literal
 
 import numpy as np
@@ -90,7 +95,11 @@ class CensusSGMSpec(Spec):
     speckle_window: int = Field(100, ge=0, description="largest speckle removed, px; 0 = off")
     speckle_range: float = Field(2.0, ge=0, description="disparity step within a speckle, px")
     device: str | None = Field(None, description="torch device of the matching; None: cuda "
-                               "when available, else cpu")
+                               "when available (cpu for the numba backend), else cpu")
+    backend: Literal["auto", "torch", "numba"] = Field(
+        "auto", description="the code that matches: 'numba' (compiled, on the "
+        "CPU), 'torch' (the reference; CPU or GPU), 'auto': numba on a CPU where numba is "
+        "importable, else torch")
 
     @model_validator(mode="after")
     def _odd_and_ordered(self) -> "CensusSGMSpec":
@@ -104,6 +113,10 @@ class CensusSGMSpec(Spec):
                              f"{self.census_width}")
         if self.p2 <= self.p1:
             raise InputError(f"p2: expected more than p1 = {self.p1}, got {self.p2}")
+        if self.backend == "numba" and self.device is not None and \
+                self.device.split(":")[0] != "cpu":
+            raise InputError(f"backend: expected 'torch' or 'auto' on device {self.device!r} "
+                             f"(numba compiles for the CPU), got 'numba'")
         return self
 
 
@@ -113,6 +126,9 @@ class CensusSGM:
     ``CensusSGM(...)(left, right, max_disparity, lidar_left=None)``.
 
     Args: the fields of :class:`CensusSGMSpec`.
+
+    Raises:
+        InputError: ``backend="numba"`` where numba is not importable.
     """
 
     Spec = CensusSGMSpec
@@ -123,13 +139,34 @@ class CensusSGM:
                  p1: float = 0.25, p2: float = 1.0, guidance_k: float = 1.0,
                  guidance_c: float = 1.0, lr_check: bool = True, lr_tolerance: float = 1.0,
                  speckle_window: int = 100, speckle_range: float = 2.0,
-                 device: str | None = None):
+                 device: str | None = None, backend: str = "auto"):
         self.spec: CensusSGMSpec = validate(CensusSGMSpec, {
             "census_height": census_height, "census_width": census_width, "paths": paths,
             "p1": p1, "p2": p2, "guidance_k": guidance_k, "guidance_c": guidance_c,
             "lr_check": lr_check, "lr_tolerance": lr_tolerance,
             "speckle_window": speckle_window, "speckle_range": speckle_range,
-            "device": device}, "census-sgm")
+            "device": device, "backend": backend}, "census-sgm")
+        if backend == "numba" and _compiled() is None:
+            raise InputError("backend: expected 'torch' or 'auto' where numba is not "
+                             "importable (pip install numba), got 'numba'")
+
+    @property
+    def device(self) -> torch.device:
+        """The torch device a call matches on: ``device``, else cpu for the numba backend,
+        else cuda when available, else cpu."""
+        s = self.spec
+        if s.device is not None:
+            return torch.device(s.device)
+        return torch.device("cuda" if s.backend != "numba" and torch.cuda.is_available()
+                            else "cpu")
+
+    @property
+    def backend(self) -> str:
+        """The code a call runs: ``"numba"`` (the spec's ``backend`` "numba", or "auto" on a
+        CPU where numba is importable) or ``"torch"``."""
+        if self.spec.backend == "auto":
+            return "numba" if self.device.type == "cpu" and _compiled() is not None else "torch"
+        return self.spec.backend
 
     def __call__(self, left: np.ndarray, right: np.ndarray, max_disparity: float,
                  lidar_left: np.ndarray | None = None) -> ClassicalDisparity:
@@ -151,32 +188,34 @@ class CensusSGM:
         left, right = pair_inputs(left, right)
         count = disparity_count(max_disparity, left.shape[1])
         lidar = _lidar(lidar_left, left.shape[:2])
-        device = torch.device(s.device if s.device is not None else
-                              "cuda" if torch.cuda.is_available() else "cpu")
         unit = cost_units(census_bits(s.census_height, s.census_width), s.paths,
                           s.guidance_k if lidar is not None else 0.0, s.p2)
+        penalties = round(s.p1 * unit), round(s.p2 * unit)
+        grey = [_grey(x) for x in (left, right)]
         with torch.inference_mode():
-            grey = [torch.from_numpy(_grey(x)).to(device) for x in (left, right)]
-            cost = census_cost(*grey, count, unit, (s.census_height, s.census_width))
+            cost = self._cost(grey, count, unit)
             if lidar is not None and s.guidance_k > 0:
-                guide(cost, torch.from_numpy(lidar).to(device), s.guidance_k * unit,
+                guide(cost, torch.from_numpy(lidar).to(cost.device), s.guidance_k * unit,
                       s.guidance_c)
-            h, w = grey[0].shape
-            # S, and the columns the right view reads past it (aggregate zeroes the first w)
-            padded = torch.empty((h, w + count, count), dtype=torch.int16, device=device)
-            padded[:, w:] = INT16_MAX
-            aggregate(cost, round(s.p1 * unit), round(s.p2 * unit), s.paths, out=padded[:, :w])
-            # the cost's memory is the winners' workspace (it holds at least H W D cells)
-            scratch = cost.as_strided((h, w, count), (w * count, count, 1), 0)
-            views = [winner(padded[:, :w], scratch),
-                     winner(scratch.copy_(right_view(padded, w)), scratch) if both else
-                     winner(right_view(padded, w))]
-        d_left, d_right = [_speckles(d.cpu().numpy(), s.speckle_window, s.speckle_range)
-                           for d, _ in views]
-        out = [self._result(d_left, d_right, views[0][1].cpu().numpy(), "left")]
+            if self.backend == "numba":
+                _, disparity, confidence = _compiled().aggregate_and_pick(
+                    cost.numpy(), *penalties, s.paths)
+            else:
+                disparity, confidence = _torch_views(cost, *penalties, s.paths, both)
+        d_left, d_right = [_speckles(d, s.speckle_window, s.speckle_range) for d in disparity]
+        out = [self._result(d_left, d_right, confidence[0], "left")]
         if both:
-            out.append(self._result(d_right, d_left, views[1][1].cpu().numpy(), "right"))
+            out.append(self._result(d_right, d_left, confidence[1], "right"))
         return out
+
+    def _cost(self, grey: list[np.ndarray], count: int, unit: int) -> Tensor:
+        """The census cost volume (H, W, count) int16 of the (H, W) float32 grey pair, by
+        the backend (on :attr:`device`; a NumPy array's memory on the CPU for numba)."""
+        window = (self.spec.census_height, self.spec.census_width)
+        if self.backend == "numba":
+            return torch.from_numpy(_compiled().census_cost(*grey, count, unit, window))
+        return census_cost(*(torch.from_numpy(g).to(self.device) for g in grey), count, unit,
+                           window)
 
     def _result(self, own: np.ndarray, other: np.ndarray, confidence: np.ndarray, side: str
                 ) -> ClassicalDisparity:
@@ -187,8 +226,41 @@ class CensusSGM:
                                   np.where(valid, confidence, 0.0).astype(np.float32), valid)
 
     def __repr__(self) -> str:
-        fields = ", ".join(f"{k}={v!r}" for k, v in self.spec.model_dump().items() if k != "type")
+        fields = ", ".join(f"{k}={getattr(self.spec, k)!r}" for k in type(self.spec).model_fields
+                           if k != "type")
         return f"CensusSGM({fields})"
+
+
+def _torch_views(cost: Tensor, p1: int, p2: int, paths: int, both: bool
+                 ) -> tuple[list[np.ndarray], list[np.ndarray | None]]:
+    """The torch backend's aggregation and winners of ``cost`` (H, W, D) int16 (penalties in
+    int16 steps; its memory is reused): both views' (H, W) float32 disparities, px (NaN where
+    not kept), and confidences (the right view's only with ``both``, else None)."""
+    h, w, count = cost.shape
+    # S, and the columns the right view reads past it (aggregate zeroes the first w)
+    padded = torch.empty((h, w + count, count), dtype=torch.int16, device=cost.device)
+    padded[:, w:] = INT16_MAX
+    aggregate(cost, p1, p2, paths, out=padded[:, :w])
+    # the cost's memory is the winners' workspace (it holds at least H W D cells)
+    scratch = cost.as_strided((h, w, count), (w * count, count, 1), 0)
+    views = [winner(padded[:, :w], scratch),
+             winner(scratch.copy_(right_view(padded, w)), scratch) if both else
+             winner(right_view(padded, w))]
+    return ([d.cpu().numpy() for d, _ in views],
+            [None if c is None else c.cpu().numpy() for _, c in views])
+
+
+@functools.cache
+def _compiled() -> ModuleType | None:
+    """:mod:`lsn.classical.census_sgm_numba`, or None where numba is not importable (its
+    first import here, not at lsn's: numba takes a few tenths of a second to import)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return None
+    from lsn.classical import census_sgm_numba
+
+    return census_sgm_numba
 
 
 def census_sgm(left: np.ndarray, right: np.ndarray, max_disparity: float,
@@ -319,7 +391,10 @@ def guide(cost: Tensor, lidar: Tensor, height: float, width: float) -> None:
     rows, cols = torch.nonzero(lidar > 0, as_tuple=True)
     hint = lidar[rows, cols].to(torch.float32)[:, None]
     d = torch.arange(cost.shape[-1], device=cost.device, dtype=torch.float32)[None]
-    extra = height * (1 - torch.exp(-(d - hint) ** 2 / (2 * width ** 2)))
+    # the exponent clamped at -30, where 1 - exp is 1 in float32 as it is below: the same
+    # notch, without exp's slow path for the far disparities' large ones (half the time)
+    exponent = (-(d - hint) ** 2 / (2 * width ** 2)).clamp_min_(-30)
+    extra = height * (1 - torch.exp(exponent))
     cost[rows, cols] += extra.round().to(torch.int16)
 
 

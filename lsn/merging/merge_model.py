@@ -120,7 +120,8 @@ def load_merge_model(path: str | Path) -> MergeModel:
     last = state.get("layers.4.weight")
     outputs = len(OUTPUTS) if last is None else int(last.shape[0])
     try:
-        net = MergeNet(hidden=meta.get("settings", {}).get("hidden", 32), outputs=outputs)
+        with torch.device("cpu"):  # whatever default device the caller set (meta, cuda)
+            net = MergeNet(hidden=meta.get("settings", {}).get("hidden", 32), outputs=outputs)
         net.load_state_dict(state)
     except Exception as error:
         raise InputError(f"weights: {str(path)!r} is not a learned merge of "

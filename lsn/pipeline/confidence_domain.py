@@ -60,8 +60,9 @@ def network_digest(net: torch.nn.Module) -> str:
 
 
 def component(registry: Any, value: Any) -> Any:
-    """A matcher's or merge's spec as plain data (its ``device`` left out: where it runs
-    does not change what it computes); None for None; an object built outside the registry,
+    """A matcher's or merge's spec as plain data (its ``device`` and ``backend`` left out:
+    where and by which code it runs does not change what it computes, the census SGM's
+    backends give the same maps bit for bit); None for None; an object built outside the registry,
     by its spec where it keeps one (``.spec``), else its class's name."""
     if value is None:
         return None
@@ -71,7 +72,7 @@ def component(registry: Any, value: Any) -> Any:
             return f"{type(value).__module__}.{type(value).__qualname__}"
     else:
         spec = resolve_spec(registry, value)
-    return spec.model_dump(mode="json", exclude={"device"})
+    return spec.model_dump(mode="json", exclude={"device", "backend"})
 
 
 def setting(net: torch.nn.Module, classical: Any, merge: Any, *, scale: float, lidar: bool,

@@ -244,3 +244,15 @@ def test_a_cache_of_maps_refuses_another_network(tmp_path, monkeypatch):
     monkeypatch.setattr(fit, "maps_stamp", lambda: {**real, "network": "retrained weights"})
     with pytest.raises(ValueError, match="holds maps of another network"):
         fit.version_maps(lambda seed: made, tmp_path)
+
+
+def test_the_merge_model_loads_on_the_cpu_under_any_default_device():
+    """Built under ``torch.device("meta")`` (as tests/test_components.py builds every
+    component), the model still holds its weights on the CPU: a meta model cached by
+    ``shipped()`` broke every later merge."""
+    from lsn.merging.merge_model import WEIGHTS, load_merge_model
+
+    with torch.device("meta"):
+        model = load_merge_model(WEIGHTS)
+    weight = next(model.net.parameters())
+    assert weight.device.type == "cpu" and torch.isfinite(weight).all()

@@ -1,0 +1,309 @@
+"""The census SGM of :mod:`lsn.classical.census_sgm` compiled for the CPU by numba: the
+census cost, the path aggregation and both views' winners, the same integers (cost and
+aggregate, int16) and the same float32 disparities and confidences, bit for bit, as the
+torch code there, which stays the reference and the GPU path. :class:`CensusSGM` runs it on
+a CPU where numba is importable (its ``backend`` field); the grey images, the guidance, the
+speckle filter and the left-right check are the torch module's, shared.
+
+Each kernel runs over independent lines of the image, in parallel (``prange``) on as many
+threads as torch uses (``torch.set_num_threads``, at most ``NUMBA_NUM_THREADS``):
+
+- :func:`census_codes`: each pixel's census as the bits of an unsigned 64-bit integer (the
+  neighbours in the torch code's order, darker than the centre = 1), rows in parallel;
+- :func:`census_cost`: the cost volume, ``step`` times the popcount of two codes' XOR (the
+  Hamming distance the torch code gets from a GEMM of the censuses as signs), rows in
+  parallel;
+- :func:`aggregate_and_pick`: the vertical (and diagonal) paths down and up the image, blocks
+  of neighbouring columns (or diagonals) in parallel; then the horizontal paths a row per
+  thread, and, while the row of ``S`` is in the cache, the winners of both views (the right
+  view's ``S_R(x, d) = S(x + d, d)`` read from the same row).
+
+The recurrence is int16 arithmetic, as the torch code's (which never overflows:
+:func:`lsn.classical.census_sgm.cost_units`); the float32 winners are the same operations
+in the same order.
+
+Each kernel is compiled twice, on first use and cached beside this file (``cache=True``; a
+few seconds for the first call on a machine, tenths of a second to load the cache later):
+parallel, and serial for one thread and for a forked child (a DataLoader worker, say),
+where GNU OpenMP, numba's threading layer here, would terminate the process.
+"""
+
+from __future__ import annotations
+
+import os
+from types import FunctionType
+from typing import Callable
+
+import numba
+import numpy as np
+import torch
+from numba import njit, prange, types
+from numba.extending import intrinsic
+
+from lsn.classical.census_sgm import INT16_MAX, census_bits
+from lsn.errors import InputError
+
+_I16, _U16 = np.int16, np.uint16
+_KEY = 2 ** 32
+LINES = 16
+"""Neighbouring lines of a vertical or diagonal path that one thread steps together."""
+
+_forked = False
+"""Whether this process is a fork of one that imported this module (runs serially)."""
+
+
+def _in_child() -> None:
+    """At a fork, in the child: the kernels run serially from now on."""
+    global _forked
+    _forked = True
+
+
+os.register_at_fork(after_in_child=_in_child)
+
+
+class _Kernel:
+    """A kernel with ``prange`` loops, compiled (lazily, cached apart: numba's cache index
+    does not tell the two apart by their options) serially and in parallel; a call runs the
+    parallel one on torch's threads (at most ``NUMBA_NUM_THREADS``) where there are more
+    than one and the process is not a forked child."""
+
+    def __init__(self, function: Callable):
+        serial = FunctionType(function.__code__, function.__globals__,
+                              f"{function.__name__}_serial", function.__defaults__)
+        serial.__qualname__ = f"{function.__qualname__}_serial"
+        self.serial = njit(cache=True)(serial)
+        self.parallel = njit(parallel=True, cache=True)(function)
+        self.__doc__ = function.__doc__
+
+    def __call__(self, *args):
+        threads = min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
+        if threads > 1 and not _forked:
+            numba.set_num_threads(threads)
+            return self.parallel(*args)
+        return self.serial(*args)
+
+
+@intrinsic
+def _popcount(typingctx, value):
+    """The set bits of a uint64 (LLVM's ctpop: one instruction where the CPU has it)."""
+    if value != types.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+
+    return types.uint64(types.uint64), codegen
+
+
+@_Kernel
+def _codes(padded: np.ndarray, height: int, width: int, out: np.ndarray) -> None:
+    """``out`` (H, W) uint64: the census codes of the (H + height - 1, W + width - 1) image
+    ``padded`` (the grey image with its border repeated), a row per iteration in parallel,
+    one neighbour at a time over the row (a loop of vector instructions)."""
+    h, w = out.shape
+    rows, cols = height // 2, width // 2
+    one = np.uint64(1)
+    for y in prange(h):
+        code = out[y]
+        code[:] = 0
+        centre = padded[y + rows, cols:cols + w]
+        for dy in range(height):
+            for dx in range(width):
+                if dy != rows or dx != cols:
+                    for x in range(w):
+                        code[x] = (code[x] << one) | np.uint64(padded[y + dy, x + dx] < centre[x])
+
+
+def census_codes(grey: np.ndarray, height: int, width: int) -> np.ndarray:
+    """The census transform as bits: (H, W) float32 grey -> (H, W) uint64, bit
+    ``bits - 1 - i`` set where neighbour i of the ``height x width`` window (row-major, the
+    centre left out, at most 63) is darker than the centre; neighbours outside the image
+    repeat the border pixel (:func:`lsn.classical.census_sgm.census`, as bits)."""
+    padded = np.pad(np.asarray(grey, np.float32), ((height // 2,) * 2, (width // 2,) * 2),
+                    mode="edge")
+    out = np.empty(grey.shape, np.uint64)
+    _codes(padded, height, width, out)
+    return out
+
+
+@_Kernel
+def _cost(left: np.ndarray, right: np.ndarray, step: int, unit: int, out: np.ndarray) -> None:
+    """(H, W) uint64 codes of both views -> ``out`` (H, W, D) int16 ``step * popcount(
+    left(x) ^ right(x - d))``, ``unit`` where ``x - d < 0``."""
+    h, w = left.shape
+    count = out.shape[2]
+    for y in prange(h):
+        for x in range(w):
+            code = left[y, x]
+            inside = min(count, x + 1)
+            for d in range(inside):
+                out[y, x, d] = step * _popcount(code ^ right[y, x - d])
+            for d in range(inside, count):
+                out[y, x, d] = unit
+
+
+def census_cost(left: np.ndarray, right: np.ndarray, count: int, unit: int,
+                window: tuple[int, int]) -> np.ndarray:
+    """The census matching cost volume of two (H, W) float32 grey images: (H, W, count)
+    int16, equal to :func:`lsn.classical.census_sgm.census_cost` (``unit`` int16 steps per
+    unit of cost, ``window`` the census's (height, width) in px)."""
+    codes = [census_codes(g, *window) for g in (left, right)]
+    # NumPy's large arrays get huge pages (numba's would fault in 4 KB pages: 0.1 s a volume)
+    out = np.empty(left.shape + (count,), np.int16)
+    _cost(*codes, unit // census_bits(*window), unit, out)
+    return out
+
+
+@njit(cache=True)
+def _step(prev: np.ndarray, least: int, cost: np.ndarray, p1: int, p2: int,
+          out: np.ndarray) -> int:
+    """One pixel of the SGM recurrence: ``prev`` (D,) int16 the path's previous ``L_r``
+    (``least`` its minimum), ``cost`` (D,) int16 this pixel's ``C``; this pixel's ``L_r``
+    is written to ``out`` (D,) int16 (D >= 2) and its minimum returned.
+
+    In int16 as the torch code's ``_step`` (each sum cast back to int16: numba would widen
+    it to 64 bits, and the loop runs on 32 lanes of int16 instead of 8 of int64)."""
+    n = out.shape[0]
+    least, p1 = _I16(least), _I16(p1)
+    jump = _I16(least + p2)
+    value = _I16(_I16(min(min(prev[0], jump), _I16(prev[1] + p1)) + cost[0]) - least)
+    out[0] = value
+    best = value
+    for d in range(1, n - 1):
+        value = _I16(_I16(min(min(prev[d], jump), _I16(min(prev[d - 1], prev[d + 1]) + p1))
+                          + cost[d]) - least)
+        out[d] = value
+        best = min(best, value)
+    value = _I16(_I16(min(min(prev[n - 1], jump), _I16(prev[n - 2] + p1)) + cost[n - 1])
+                 - least)
+    out[n - 1] = value
+    return min(best, value)
+
+
+@_Kernel
+def _down_and_up(cost: np.ndarray, total: np.ndarray, p1: int, p2: int, shift: int) -> None:
+    """Add the ``L_r`` of the two paths along (1, ``shift``) and (-1, ``-shift``) (rows down
+    and up the image; ``shift`` 0: vertical, +-1: diagonal) of ``cost`` (H, W, D) int16 to
+    ``total`` (H, W, D) int16, in place.
+
+    A path's lines are ``u``, its pixels ``(y, u + shift * y)`` in the image; blocks of
+    :data:`LINES` neighbouring lines are stepped together, a block per iteration in parallel
+    (a block's pixels of one row are neighbours in memory). A line's buffers are zeros until
+    it enters the image, read as the neighbour of a border pixel (where it starts:
+    ``L_r = C``)."""
+    h, w, n = cost.shape
+    first = -(h - 1) if shift > 0 else 0  # the lines that cross the image, first to last
+    last = w - 1 + (h - 1 if shift < 0 else 0)
+    for block in prange((last - first + LINES) // LINES):
+        start = first + block * LINES
+        lines = np.empty((2, LINES, n), np.int16)  # [step parity, line, d]
+        least = np.empty((2, LINES), np.int64)
+        for r in range(2):  # down, then up
+            lines[:] = 0
+            least[:] = 0
+            for k in range(h):
+                y = k if r == 0 else h - 1 - k
+                old, new = k % 2, 1 - k % 2
+                for j in range(LINES):
+                    x = start + j + shift * y
+                    if 0 <= x < w:
+                        least[new, j] = _step(lines[old, j], least[old, j], cost[y, x], p1, p2,
+                                              lines[new, j])
+                        for d in range(n):
+                            total[y, x, d] += lines[new, j, d]
+
+
+@njit(cache=True)
+def _pick(costs: np.ndarray) -> tuple[np.float32, np.float32]:
+    """One pixel's winner of (D,) int16 aggregated costs (>= 0; INT16_MAX: not matchable),
+    as :func:`lsn.classical.census_sgm.winner` computes it in float32: the disparity, px
+    (the first minimum, a parabola's offset within +-0.5 px; NaN at either end of the range
+    or where nothing was matchable) and the confidence ``1 - S_1 / S_2`` in [0, 1]."""
+    n = costs.shape[0]
+    key = costs[0] * _KEY  # the least of cost * 2^32 + disparity: the first minimum, in one
+    for d in range(1, n):  # loop of vector instructions
+        key = min(key, costs[d] * _KEY + d)
+    best, index = key >> 32, key & (_KEY - 1)
+    low = np.float32(costs[max(index - 1, 0)])
+    high = np.float32(costs[min(index + 1, n - 1)])
+    centre = np.float32(best)
+    curve = low - np.float32(2) * centre + high
+    offset = np.float32(0)
+    if 0 < index < n - 1 and curve > 0:
+        offset = min(max((low - high) / (np.float32(2) * curve), np.float32(-0.5)),
+                     np.float32(0.5))
+    disparity = np.float32(index) + offset
+    if index == 0 or index == n - 1 or best == INT16_MAX:
+        disparity = np.float32(np.nan)
+    # S_2: the best cost more than 1 px from the winner, in one loop on int16 lanes (D < 2^15)
+    second, below = _I16(INT16_MAX), _I16(index - 1)
+    for d in range(n):
+        near = _U16(_I16(d) - below) <= _U16(2)
+        second = min(second, _I16(INT16_MAX) if near else costs[d])
+    confidence = np.float32(0)
+    if second > 0:
+        confidence = min(max(np.float32(1) - centre / np.float32(max(second, 1)),
+                             np.float32(0)), np.float32(1))
+    return disparity, confidence
+
+
+@_Kernel
+def _rows(cost: np.ndarray, total: np.ndarray, p1: int, p2: int, disparity: np.ndarray,
+          confidence: np.ndarray) -> None:
+    """Add the horizontal paths' ``L_r`` of ``cost`` (H, W, D) int16 to ``total`` (H, W, D)
+    int16 in place, a row per iteration in parallel, and write the winners of ``S`` where it
+    is complete, on the way back from right to left: column x's (the left view's, to
+    ``disparity[0]``, ``confidence[0]``, (2, H, W) float32), and the right view's at x
+    (``S(x + d, d)``, INT16_MAX past the image; to ``[1]``)."""
+    h, w, n = cost.shape
+    for y in prange(h):
+        lines = np.empty((2, n), np.int16)
+        view = np.empty(n, np.int16)
+        for r in range(2):  # left to right, then right to left
+            lines[0] = 0  # before the border: L_r = C
+            least = 0
+            for i in range(w):
+                x = i if r == 0 else w - 1 - i
+                out = lines[1 - i % 2]
+                least = _step(lines[i % 2], least, cost[y, x], p1, p2, out)
+                for d in range(n):
+                    total[y, x, d] += out[d]
+                if r == 1:
+                    disparity[0, y, x], confidence[0, y, x] = _pick(total[y, x])
+                    for d in range(min(n, w - x)):
+                        view[d] = total[y, x + d, d]
+                    view[w - x:] = INT16_MAX
+                    disparity[1, y, x], confidence[1, y, x] = _pick(view)
+
+
+def aggregate_and_pick(cost: np.ndarray, p1: int, p2: int, paths: int
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``S = sum_r L_r`` over ``paths`` (4 or 8) paths of ``cost`` (H, W, D) int16 with the
+    penalties ``p1``, ``p2`` (int16 steps), and both views' winners.
+
+    Returns:
+        ``S`` (H, W, D) int16, equal to :func:`lsn.classical.census_sgm.aggregate`;
+        disparity (2, H, W) float32 px (left view, right view; NaN where not kept) and
+        confidence (2, H, W) float32 in [0, 1], equal to
+        :func:`lsn.classical.census_sgm.winner` of ``S`` and of its right view.
+
+    Raises:
+        InputError: ``cost`` not (H, W, D) int16 with 2 <= D < 2^15, or ``paths`` not 4 or
+            8.
+    """
+    if not (isinstance(cost, np.ndarray) and cost.dtype == np.int16 and cost.ndim == 3
+            and 2 <= cost.shape[2] <= INT16_MAX):
+        raise InputError(f"cost: expected an (H, W, D) int16 array with 2 <= D < 2^15, got "
+                         f"{getattr(cost, 'dtype', type(cost).__name__)} of shape "
+                         f"{getattr(cost, 'shape', None)}")
+    if paths not in (4, 8):
+        raise InputError(f"paths: expected 4 or 8, got {paths!r}")
+    cost = np.ascontiguousarray(cost)
+    h, w, _ = cost.shape
+    total = np.zeros(cost.shape, np.int16)  # calloc's pages, zero already
+    disparity = np.empty((2, h, w), np.float32)
+    confidence = np.empty((2, h, w), np.float32)
+    for shift in (0, 1, -1) if paths == 8 else (0,):
+        _down_and_up(cost, total, int(p1), int(p2), shift)
+    _rows(cost, total, int(p1), int(p2), disparity, confidence)
+    return total, disparity, confidence
