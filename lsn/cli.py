@@ -3,7 +3,8 @@
 Each subcommand lives in its own module under :mod:`lsn.commands`. A mistake in the input
 (any :class:`lsn.errors.LsnError`) or a file-system error exits with code 2 and one line that
 says what was wrong (``LSN_DEBUG=1`` shows the traceback instead); anything else is a bug of
-lsn and shows its traceback.
+lsn and shows its traceback. Ctrl-C (``KeyboardInterrupt``) ends a command with one line and
+exit code 130, as a shell reports SIGINT (``lsn infer`` says how many frames it wrote).
 """
 
 from __future__ import annotations
@@ -47,6 +48,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = " ".join(str(error).split())
         print(f"lsn {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        if os.environ.get("LSN_DEBUG"):
+            raise
+        print(f"lsn {args.command}: stopped (Ctrl-C)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

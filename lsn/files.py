@@ -52,7 +52,7 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
         parts = path.name.split(".")
         if len(parts) < 5 or not parts[-3].isdigit() or not parts[-2].isdigit():
             continue  # not one of ours
-        if _alive(int(parts[-3])):
+        if process_alive(int(parts[-3])):
             continue
         try:
             path.unlink()
@@ -62,7 +62,7 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
     return removed
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
     if pid == os.getpid():
         return True
     try:

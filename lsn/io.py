@@ -5,6 +5,9 @@ File formats:
 - KITTI disparity PNG: uint16, ``disparity * 256``, 0 = invalid (:func:`read_disparity_png`,
   :func:`write_disparity_png`). KITTI depth PNG: the same with metres
   (:func:`read_depth_png`, :func:`write_depth_png`).
+- ROS's depth images (REP 118): a 16UC1 PNG of millimetres, 0 = invalid
+  (:func:`write_depth_mm_png`; Open3D's depth PNG too), and a 32FC1 TIFF of metres, NaN =
+  invalid (:func:`write_depth_tiff`).
 - PFM: float32, rows stored bottom to top (:func:`read_pfm`, :func:`write_pfm`); Middlebury
   marks unknown disparities with ``inf``.
 - Velodyne ``.bin``: float32 ``x, y, z, reflectance`` rows; ``.npy`` with N x 3 or N x 4
@@ -48,6 +51,10 @@ IMAGE_FORMATS = ("PNG (8- or 16-bit), JPEG, TIFF, BMP, PPM / PGM and the other f
 #: KITTI's 16-bit PNG maps store ``value * 256``.
 PNG_SCALE = 256.0
 PNG_MAX = 65535 / PNG_SCALE
+
+#: A 16UC1 depth PNG (ROS, Open3D) stores millimetres: ``Z * 1000``, to 65.535 m.
+MM_SCALE = 1000.0
+MM_PNG_MAX = 65535 / MM_SCALE
 
 
 # -- helpers ------------------------------------------------------------------------------
@@ -169,17 +176,26 @@ def _read_uint16_map(path: PathLike, what: str) -> np.ndarray:
     return (array.astype(np.float32) / PNG_SCALE).astype(np.float32)
 
 
-def _write_uint16_map(path: PathLike, values: object, name: str, unit: str) -> None:
+def _checked_map(values: object, name: str) -> np.ndarray:
+    """A map to write, ``(H, W)``: finite (0 = invalid), else an error naming ``name``."""
     array = as_map(values, name)
     if not np.isfinite(array).all():
         raise InputError(f"{name}: expected finite values (0 = invalid), got "
                          f"{int((~np.isfinite(array)).sum())} non-finite")
+    return array
+
+
+def _write_uint16_map(path: PathLike, values: object, name: str, unit: str,
+                      scale: float = PNG_SCALE, kind: str = "a KITTI 16-bit PNG") -> None:
+    """Write ``values`` (``unit``, 0 = invalid) as a 16-bit PNG of ``round(value * scale)``,
+    atomically; a value beyond ``65535 / scale`` is an error naming ``kind``."""
+    array = _checked_map(values, name)
     lo, hi = (float(array.min()), float(array.max())) if array.size else (0.0, 0.0)
-    if lo < 0 or hi > PNG_MAX:
-        raise InputError(f"{name}: a KITTI 16-bit PNG holds 0 to {PNG_MAX:.3f} {unit}, got "
+    if lo < 0 or hi > 65535 / scale:
+        raise InputError(f"{name}: {kind} holds 0 to {65535 / scale:.3f} {unit}, got "
                          f"[{lo:.4g}, {hi:.4g}]")
-    encoded = np.round(array * PNG_SCALE)
-    # A positive value below 1/512 would round to 0 and turn invalid: keep it valid.
+    encoded = np.round(array * scale)
+    # A positive value below half a step would round to 0 and turn invalid: keep it valid.
     encoded[(array > 0) & (encoded == 0)] = 1
     atomic_write_bytes(path, _encode(encoded.astype(np.uint16), Path(path)))
 
@@ -278,6 +294,27 @@ def read_depth_png(path: PathLike) -> np.ndarray:
 def write_depth_png(path: PathLike, depth: object) -> None:
     """Write a depth map (metres, 0 = invalid) as a KITTI 16-bit depth PNG, atomically."""
     _write_uint16_map(path, depth, "depth", "m")
+
+
+def write_depth_mm_png(path: PathLike, depth: object) -> None:
+    """Write a depth map (NumPy ``(H, W)`` or a tensor ``(1, H, W)`` / ``(1, 1, H, W)``,
+    metres, 0 = invalid) as a 16UC1 PNG of millimetres, ROS's (REP 118) and Open3D's depth
+    image, atomically: ``round(Z * 1000)``, 0 = invalid, a positive depth below 0.5 mm stored
+    as 1; it holds 0 to :data:`MM_PNG_MAX` (65.535 m): a farther depth is an error (write it
+    as 0)."""
+    _write_uint16_map(path, depth, "depth", "m", MM_SCALE, "a 16UC1 millimetre PNG")
+
+
+def write_depth_tiff(path: PathLike, depth: object) -> None:
+    """Write a depth map (NumPy ``(H, W)`` or a tensor ``(1, H, W)`` / ``(1, 1, H, W)``,
+    metres, 0 = invalid) as a 32FC1 TIFF of metres, atomically: float32, an invalid pixel
+    stored as NaN (REP 118's "no value" for float depth). Readers: OpenCV's
+    ``cv2.imread(path, cv2.IMREAD_UNCHANGED)``, ``imageio``, ``tifffile``."""
+    array = _checked_map(depth, "depth")
+    if array.size and float(array.min()) < 0:
+        raise InputError(f"depth: expected metres >= 0 (0 = invalid), got {float(array.min()):.4g}")
+    stored = np.where(array > 0, array, np.nan).astype(np.float32)
+    atomic_write_bytes(path, _encode(stored, Path(path)))
 
 
 CONFIDENCE_PNG_SCALE = 65535

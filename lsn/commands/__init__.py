@@ -9,6 +9,8 @@ them in the order ``lsn --help`` shows. Commands that compute take the runtime o
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 
 from lsn.errors import LsnError
 
@@ -36,17 +38,22 @@ def apply_runtime_options(args: argparse.Namespace):
     """Set threads and seeds; return the ``torch.device`` to use."""
     import torch
 
+    from lsn.errors import InputError
+    from lsn.pipeline.inference import default_device, usable_device
+
     if args.threads is not None:
         if args.threads < 1:
             raise UsageError(f"--threads: expected a positive number, got {args.threads}")
-        torch.set_num_threads(args.threads)
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
+        if args.threads > cores:  # more threads than cores only fight over them
+            print(f"lsn: warning: --threads {args.threads}: this machine gives {cores} cores; "
+                  f"using {cores}", file=sys.stderr, flush=True)
+        torch.set_num_threads(min(args.threads, cores))
     torch.manual_seed(0 if args.seed is None else args.seed)
     if args.device is None:
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        return default_device()
     try:
-        device = torch.device(args.device)
-    except RuntimeError as error:
-        raise UsageError(f"--device: {error}") from None
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise UsageError(f"--device: {args.device!r} asked for, but no CUDA device is available")
-    return device
+        return usable_device(args.device, "--device")
+    except InputError as error:
+        raise UsageError(str(error)) from None

@@ -25,6 +25,10 @@ class Frame:
     lidar_right: Path | None = None
     calib: Path | None = None
     source: Callable[[], tuple] | None = None  # a recording's (left, right, scan or None)
+    # a recording's own calibration (bag_calibrations): a lsn Calibration of its rectified
+    # pair, or the lsn.rig.Rig that rectifies its raw pair (instead of load_frame's rig)
+    calibration: object = None
+    rig: object = None
 
 
 def existing(path: str | Path | None, what: str) -> Path | None:
@@ -109,8 +113,9 @@ def add_rig_options(parser) -> None:
     parser.add_argument("--rig-right", default=None,
                         help="the right camera's ROS CameraInfo YAML, with --rig")
     parser.add_argument("--lidar-extrinsic", default=None, metavar="FILE",
-                        help="with --rig: the Lidar -> left camera transform, m, to the rig's "
-                        "physical (unrectified) left camera, the one of K1, not the rectified "
+                        help="with --rig, or with --bag instead of its tf: the Lidar -> left "
+                        "camera transform, m, to the rig's physical (unrectified) left camera, "
+                        "the one of K1 (a recording's: its CameraInfo's K), not the rectified "
                         "one: 12 or 16 numbers, or KITTI's calib_velo_to_cam.txt (which maps "
                         "to KITTI's camera 0: composed with the calib_cam_to_cam.txt beside "
                         "it); overrides the rig file's")
@@ -118,16 +123,141 @@ def add_rig_options(parser) -> None:
 
 def rig_from_args(args):
     """The :class:`lsn.rig.Rig` of :func:`add_rig_options`' options, or None without
-    ``--rig`` (then the other two must be absent)."""
+    ``--rig`` (then ``--rig-right`` must be absent, and ``--lidar-extrinsic`` too but with
+    ``--bag`` and no ``--calib``: it then replaces the recording's tf,
+    :func:`bag_calibrations`); the recording's calibration options of
+    :func:`add_bag_calibration_options` only with ``--bag``."""
+    bag = getattr(args, "bag", None)
+    for option in ("left_info", "right_info", "rectified"):
+        if getattr(args, option, None) and bag is None:
+            raise UsageError(f"--{option.replace('_', '-')}: only with --bag (of a "
+                             "recording's cameras)")
     if args.rig is None:
-        for option in ("rig_right", "lidar_extrinsic"):
-            if getattr(args, option) is not None:
-                raise UsageError(f"--{option.replace('_', '-')}: only with --rig")
+        if args.rig_right is not None:
+            raise UsageError("--rig-right: only with --rig")
+        if args.lidar_extrinsic is not None and (bag is None or args.calib is not None):
+            raise UsageError("--lidar-extrinsic: only with --rig, or with --bag without "
+                             "--calib (a calibration file gives its own)")
         return None
     from lsn.rig import read_rig
 
     return read_rig(existing(args.rig, "--rig"), existing(args.rig_right, "--rig-right"),
                     lidar=existing(args.lidar_extrinsic, "--lidar-extrinsic"))
+
+
+def add_bag_calibration_options(parser: argparse.ArgumentParser) -> None:
+    """``--left-info``, ``--right-info`` and ``--rectified``: where a recording's camera
+    calibration is and what its images are (:func:`bag_calibrations`)."""
+    parser.add_argument("--left-info", default=None, metavar="TOPIC",
+                        help="with --bag: the left camera's sensor_msgs/CameraInfo topic "
+                        "(default: camera_info beside --left, as ROS drivers publish it: "
+                        "/x/left/image_rect_color -> /x/left/camera_info)")
+    parser.add_argument("--right-info", default=None, metavar="TOPIC",
+                        help="with --bag: the right camera's CameraInfo topic (default: "
+                        "beside --right)")
+    parser.add_argument("--rectified", action="store_true",
+                        help="with --bag: the images are rectified already: used as they are, "
+                        "with their CameraInfo's P (default: so where both topics are named "
+                        "image_rect*, or both CameraInfo have a P and no distortion D; else "
+                        "the CameraInfo pair rectifies them)")
+
+
+def bag_calibrations(args, found) -> list[tuple[object, object]]:
+    """Each bag frame of ``found`` (:class:`lsn.recordings.BagFrame`) with the calibration
+    the bag holds (:mod:`lsn.recordings.calibration`) where the options give none, as
+    ``(calibration, rig)`` for :class:`Frame`:
+
+    - ``--calib``, or ``--rig`` with a Lidar extrinsic (its own or ``--lidar-extrinsic``), or
+      ``--rig`` without a Lidar: ``(None, None)``, the options' calibration is used;
+    - ``--rig`` without a Lidar extrinsic: the rig with the bag's Lidar transform;
+    - else the CameraInfo pair (``--left-info``, ``--right-info``, or beside the image
+      topics): rectified images (``--rectified``, topics named ``image_rect*``, or both
+      CameraInfo with ``P`` and ``D`` all 0) give the Calibration of their ``P``, used as
+      they are; raw ones the :class:`lsn.rig.Rig` that rectifies them.
+
+    The Lidar -> left camera transform is the bag's tf from the cloud's ``frame_id`` to the
+    left image's (REP 103 optical frames, :mod:`lsn.recordings.calibration`), at each frame's
+    left stamp where a ``/tf`` transform is on the way; ``--lidar-extrinsic`` replaces it.
+    A line says what was read; what the frames need and the bag lacks is one error, before
+    any frame is read."""
+    from dataclasses import replace
+
+    from lsn.recordings.calibration import (camera_info_rig, is_optical, is_rectified_topic,
+                                            read_recorded_calibration, rectified_calibration)
+    from lsn.rig import read_extrinsic
+
+    keep = [(None, None)] * len(found)
+    given = [f"--{o.replace('_', '-')}" for o in ("left_info", "right_info", "rectified")
+             if getattr(args, o)]
+    if args.lidar is None and args.lidar_extrinsic is not None:
+        raise UsageError("--lidar-extrinsic: only with --lidar TOPIC (a PointCloud2 topic)")
+    rig = None
+    if args.calib is not None or args.rig is not None:
+        if given:
+            raise UsageError(f"{given[0]}: the cameras' calibration is "
+                             f"{'--calib' if args.calib is not None else '--rig'}'s: give one")
+        if args.calib is not None or args.lidar is None:
+            return keep
+        rig = rig_from_args(args)
+        if rig.T_lidar_to_left is not None:
+            return keep
+    recorded = read_recorded_calibration(args.bag, args.left_topic, args.right_topic,
+                                         args.lidar, left_info=args.left_info,
+                                         right_info=args.right_info, cameras=rig is None)
+    cameras = (recorded.left, recorded.right)
+    if rig is None and None in cameras:
+        missing = " and ".join(repr(t) for t, c in zip(recorded.info_topics, cameras) if c is None)
+        if args.lidar is not None:
+            raise UsageError(
+                f"--lidar: projecting the scan needs the cameras' calibration; the bag has no "
+                f"sensor_msgs/CameraInfo on {missing} (the bag's CameraInfo topics: "
+                f"{', '.join(recorded.info_in_bag) or 'none'}): give --left-info TOPIC and "
+                "--right-info TOPIC, or --calib or --rig")
+        print(f"lsn infer: no CameraInfo on {missing}: the images are used as they are, "
+              "without depth (--focal and --baseline give one)", flush=True)
+        return keep
+    rectified = None if rig is not None else (
+        "--rectified" if args.rectified else
+        "their topics are named image_rect*" if all(
+            is_rectified_topic(t) for t in (args.left_topic, args.right_topic)) else
+        "their CameraInfo have P and no distortion" if all(c.undistorted for c in cameras)
+        else None)
+
+    def calibrated(T_lidar_to_left):
+        if rig is not None:
+            return None, replace(rig, T_lidar_to_left=T_lidar_to_left)
+        if rectified:
+            return rectified_calibration(*cameras, T_lidar_to_left), None
+        return None, camera_info_rig(*cameras, T_lidar_to_left)
+
+    said = ("the rig of --rig" if rig is not None else
+            f"cameras {recorded.info_topics[0]}, {recorded.info_topics[1]}: " + (
+                f"rectified images ({rectified}), used as they are" if rectified else
+                f"raw images ({cameras[0].model}), rectified with them"))
+    if args.lidar is None:
+        out = [calibrated(None)] * len(found)
+    elif args.lidar_extrinsic is not None:
+        try:
+            extrinsic = read_extrinsic(existing(args.lidar_extrinsic, "--lidar-extrinsic"),
+                                       cameras[0].K)
+        except InputError as error:
+            raise UsageError(f"--lidar-extrinsic: {error}") from None
+        out = [calibrated(extrinsic)] * len(found)
+        said += f"; Lidar -> left camera of --lidar-extrinsic {args.lidar_extrinsic}"
+    else:
+        chain = recorded.lidar_chain()
+        static = recorded.tree.is_static(chain)
+        out = ([calibrated(recorded.lidar_to_camera(0))] * len(found) if static else
+               [calibrated(recorded.lidar_to_camera(f.stamps["left"])) for f in found])
+        said += (f"; Lidar {' -> '.join(chain)}"
+                 + ("" if is_optical(recorded.image_frame) else
+                    " -> its optical frame (REP 103: the image's frame is not an "
+                    "*_optical_frame but a body frame, x forward, y left, z up)")
+                 + (" by /tf_static" if static else " by /tf at each frame's left stamp"))
+    calibration = out[0][0] if out[0][0] is not None else out[0][1].calibration
+    print(f"lsn infer: calibration from the bag: {said}; f {calibration.focal:.2f} px, "
+          f"baseline {calibration.baseline:.4f} m", flush=True)
+    return out
 
 
 def read_image_arg(path: Path, what: str):
@@ -212,8 +342,9 @@ def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, princ
     """Read one frame (:class:`LoadedFrame`). A scan with a calibration stays raw points for
     :func:`lsn.fuse` to project, unless a right Lidar PNG is given: then its left map is
     projected here. ``principal`` is ``(cx, cy)`` for ``focal`` / ``baseline`` (default:
-    the image centre). With a ``rig`` (:class:`lsn.rig.Rig`) the pair is raw: it is
-    rectified, and the rig's rectified calibration is the frame's."""
+    the image centre). With a ``rig`` (:class:`lsn.rig.Rig`; the frame's own ``rig``
+    first) the pair is raw: it is rectified, and the rig's rectified calibration is the
+    frame's; else the frame's own ``calibration``, if any, is."""
     import torch
 
     from lsn.data.folder import POINT_SUFFIXES
@@ -235,16 +366,18 @@ def load_frame(frame: Frame, *, cameras=(2, 3), focal=None, baseline=None, princ
         raise UsageError(f"{right_name}: expected the size of the left image "
                          f"{size_text(*left.shape[:2])}, got {size_text(*right.shape[:2])} "
                          f"({frame.right or 'the right topic'})")
+    rig_name = "--rig" if rig is not None else "--bag"  # --rig's, or the recording's own
+    rig = frame.rig if frame.rig is not None else rig
     if rig is not None:
         try:
             left, right = rig.rectify(left, right)
         except ValueError as error:
-            raise UsageError(f"--rig: {where}{error}") from None
+            raise UsageError(f"{rig_name}: {where}{error}") from None
     height, width = left.shape[:2]
     points = recorded is not None or (frame.lidar is not None
                                       and frame.lidar.suffix.lower() in POINT_SUFFIXES)
     lidar_name = f"{where}lidar" if where else "--lidar"
-    calibration = None if rig is None else rig.calibration
+    calibration = frame.calibration if rig is None else rig.calibration
     if points and rig is not None and rig.T_lidar_to_left is None:
         raise UsageError(f"{lidar_name}: a point cloud needs the rig's Lidar extrinsic "
                          f"(T_lidar_to_left in the rig file, or --lidar-extrinsic)")

@@ -17,7 +17,9 @@ Outputs, one file per frame under ``--out`` (the frame's name is the left image'
 
     OUT/disparity/NAME.png   KITTI 16-bit disparity (px x 256, 0 = no value), the input's size
     OUT/depth/NAME.png       KITTI 16-bit depth (m x 256, 0 = no value), where focal and
-                             baseline are known (a calibration file, or --focal and --baseline)
+                             baseline are known (a calibration, or --focal and --baseline);
+                             --depth-format mm16: a 16UC1 PNG of millimetres (0 = no value),
+                             ROS's and Open3D's; m32: NAME.tiff, 32FC1 metres, NaN = no value
     OUT/depth_sigma/NAME.png KITTI 16-bit depth uncertainty (m x 256) beside the depth:
                              sigma_Z = Z^2 sigma_d / (f B), sigma_d the Gaussian sigma that
                              the confidence implies (lsn.merging.calibration.disparity_sigma)
@@ -31,6 +33,15 @@ Outputs, one file per frame under ``--out`` (the frame's name is the left image'
                              so before the first frame, docs/accuracy.md)
     OUT/color/NAME.png       colour preview of the disparity (turbo; no value = black), under
                              a title, over a colour bar in px
+    OUT/rect/NAME.png        the rectified left image (8-bit RGB), the one the maps are of
+    OUT/camera_info.yaml     where the camera is known: the rectified left camera, ROS's
+                             camera_info YAML (K; D zero, plumb_bob; R identity; P = [K | 0]);
+                             a frame whose camera differs from it (a calibration per frame)
+                             has its own, OUT/camera_info/NAME.yaml
+    OUT/lsn-run.json         lsn's version, the network weights' sha256 and every option
+                             that changes the outputs (lsn.commands.manifest), written at the
+                             first frame: a run with other options into OUT is refused (exit
+                             2, naming them; --overwrite makes every frame again)
     OUT/pointcloud/NAME.ply  with --pointcloud: the fused depth as coloured points, binary
                              little-endian PLY (lsn.pointcloud.write_ply): float x, y, z (m),
                              uchar red, green, blue (the left image), float confidence
@@ -49,8 +60,16 @@ calibration's P_left (P_left[0, 0], P_left[0, 2], P_left[1, 2]) and B its baseli
 0: the left camera's own frame ignores it (:mod:`lsn.pointcloud`). Points farther than
 --max-depth (80 m, KITTI's range: lsn.metrics.MAX_DEPTH, the default of
 lsn.pointcloud.disparity_to_camera_points too) are left out. A depth beyond the 255.996 m a
-KITTI depth PNG holds (m x 256 in 16 bits) is written there as 0: each frame's line and the
-run's last line count those pixels.
+KITTI depth PNG holds (m x 256 in 16 bits), or the 65.535 m of a 16UC1 one, is written there
+as 0: each frame's line and the run's last line count those pixels.
+
+``--out-bag OUT.mcap`` also writes every frame into a ROS 2 bag, one mcap file
+(:mod:`lsn.recordings.writer`: the rectified image, CameraInfo, the depth and confidence as
+32FC1, a stereo_msgs/DisparityImage, the fused points as a PointCloud2 with rgb and
+confidence), each message with the frame's header: a recording's left image's stamp and
+frame_id; frames of files are stamped by their index at 10 Hz (0, 0.1 s, ...). It is put in
+place at the run's end; a bag holds the frames its run makes, so with it frames done before
+are made again.
 
 Every file is written atomically (temporary name + rename).
 
@@ -79,9 +98,8 @@ from lsn.commands.frames import (Frame, LoadedFrame, add_bag_tolerances, add_rig
                                  existing, folder_frames, load_frame, rig_from_args)
 from lsn.commands.model_options import (add_model_options, check_model_options,
                                         load_model_from_args)
-from lsn.commands.outputs import OUTPUT_KINDS, CloudOptions, outputs_complete, write_outputs
+from lsn.commands.outputs import DEPTH_FORMATS, OutputFolder
 from lsn.errors import ConfidenceWithheld, InputError, InputWarning, size_text
-from lsn.io import PNG_MAX
 from lsn.metrics import MAX_DEPTH
 
 NAME = "infer"
@@ -107,12 +125,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="instead of a pair: a ROS bag (ROS 1 .bag, ROS 2 .db3/.mcap "
                         "folder; pip install 'lsn[ros]') with --left and --right image topics "
                         "and --lidar a PointCloud2 topic; each left image is paired with the "
-                        "right image and the scan nearest in time")
+                        "right image and the scan nearest in time. The calibration is the "
+                        "bag's: the cameras' CameraInfo, the Lidar's transform from /tf_static "
+                        "and /tf (by the headers' frame_id); --calib, --rig or "
+                        "--lidar-extrinsic replace it")
     parser.add_argument("--left", dest="left_topic", default=None, metavar="TOPIC",
                         help="with --bag: the left camera's Image or CompressedImage topic")
     parser.add_argument("--right", dest="right_topic", default=None, metavar="TOPIC",
                         help="with --bag: the right camera's topic")
     add_bag_tolerances(parser)
+    from lsn.commands.frames import add_bag_calibration_options
+
+    add_bag_calibration_options(parser)
     parser.add_argument("--bit-depth", type=int, default=None, metavar="BITS",
                         help="with --bag: the bits of the cameras' 16-bit images (mono16, "
                         "rgb16, 16-bit Bayer or PNG), e.g. 12: each is divided by 2^BITS - 1 "
@@ -137,12 +161,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cameras", type=int, nargs=2, default=(2, 3), metavar=("L", "R"),
                         help="KITTI camera ids of the left and right images (default: 2 3)")
     parser.add_argument("--out", default="lsn_infer",
-                        help="output folder: disparity/, depth/, confidence/, color/ and "
-                        "pointcloud/ (default: lsn_infer)")
+                        help="output folder: disparity/, depth/, confidence/, color/, rect/, "
+                        "pointcloud/, camera_info.yaml and lsn-run.json, the options it was "
+                        "made with: a run with other options into it is refused "
+                        "(default: lsn_infer)")
     parser.add_argument("--overwrite", action="store_true",
-                        help="with --folder: run every frame again (default: a frame whose "
-                        "outputs are all there is skipped, so a stopped run goes on where it "
-                        "stopped)")
+                        help="make every frame again, whatever options the folder's were made "
+                        "with (its lsn-run.json is rewritten), and replace --out-bag's file "
+                        "(default: with --folder or --bag a frame whose outputs are all there "
+                        "is skipped, so a stopped run goes on where it stopped)")
     parser.add_argument("--max-disparity", default="auto",
                         help="disparity range searched, px of the input: 'auto' (default: from "
                         "the Lidar's range, or SGBM's without a Lidar; never below the "
@@ -171,6 +198,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-depth", type=float, default=MAX_DEPTH,
                         help="points farther than this are left out of the point cloud, m "
                         f"(default: {MAX_DEPTH:g}, KITTI's range)")
+    parser.add_argument("--depth-format", choices=tuple(DEPTH_FORMATS), default="kitti",
+                        help="depth/ and depth_sigma/ as 'kitti' (default: KITTI's 16-bit PNG "
+                        "of m x 256, to 255.996 m), 'mm16' (ROS's and Open3D's 16UC1 PNG of "
+                        "millimetres, to 65.535 m) or 'm32' (ROS's 32FC1: a float32 TIFF of "
+                        "metres, NaN = no value); 0 = no value in the PNGs, a depth beyond "
+                        "what they hold is written as 0 and counted")
+    parser.add_argument("--out-bag", default=None, metavar="OUT.mcap",
+                        help="also write the frames into a ROS 2 bag, one mcap file (Foxglove "
+                        "opens it; ros2 bag play -s mcap): the rectified image, CameraInfo, "
+                        "32FC1 depth and confidence, a stereo_msgs/DisparityImage and the "
+                        "fused points as a PointCloud2, each with the frame's header (a "
+                        "recording's left image's; files: stamped at 10 Hz by their index); "
+                        "needs the camera (a calibration, or --focal and --baseline) and pip "
+                        "install 'lsn[ros]'")
     add_model_options(parser)
     add_runtime_options(parser)
 
@@ -197,7 +238,10 @@ def _max_disparity(value: str) -> float | str | None:
 
 
 def _bag_frames(args: argparse.Namespace) -> list[Frame]:
-    """The frames of ``--bag`` (:func:`lsn.recordings.bag_frames`), its pairing printed."""
+    """The frames of ``--bag`` (:func:`lsn.recordings.bag_frames`), its pairing printed,
+    each with the bag's calibration where the options give none
+    (:func:`lsn.commands.frames.bag_calibrations`)."""
+    from lsn.commands.frames import bag_calibrations
     from lsn.recordings import bag_frames
 
     if args.left is not None or args.folder is not None:
@@ -220,6 +264,7 @@ def _bag_frames(args: argparse.Namespace) -> list[Frame]:
                          f"(--pair-tolerance {args.pair_tolerance} s, --scan-tolerance "
                          f"{args.scan_tolerance} s)")
     calib = existing(args.calib, "--calib")
+    recorded = bag_calibrations(args, found)
     said = None  # the bits of the 16-bit images last said
 
     def source(frame) -> tuple:
@@ -233,8 +278,9 @@ def _bag_frames(args: argparse.Namespace) -> list[Frame]:
                   f"{(1 << said) - 1} ({said} bits: {how})", flush=True)
         return images.left, images.right, images.scan
 
-    return [Frame(f.name, None, None, calib=calib, source=functools.partial(source, f))
-            for f in found]
+    return [Frame(f.name, None, None, calib=calib, source=functools.partial(source, f),
+                  calibration=calibration, rig=rig)
+            for f, (calibration, rig) in zip(found, recorded)]
 
 
 def _rig(args: argparse.Namespace, frames: list[Frame]):
@@ -248,7 +294,31 @@ def _rig(args: argparse.Namespace, frames: list[Frame]):
     return rig_from_args(args)
 
 
+def _check_out_bag(args: argparse.Namespace) -> None:
+    """``--out-bag``: a new .mcap file (or --overwrite), not the input bag, rosbags there,
+    a camera known for a pair."""
+    from lsn.recordings.writer import check_writable
+
+    path = Path(args.out_bag)
+    if path.suffix != ".mcap":
+        raise UsageError(f"--out-bag: expected a file name ending in .mcap (the bag is one "
+                         f"mcap file), got {args.out_bag!r}")
+    if args.bag is not None and path.resolve() == Path(args.bag).resolve():
+        raise UsageError(f"--out-bag: {args.out_bag!r} is the input --bag: give another file")
+    if path.exists() and not (args.overwrite and path.is_file()):
+        raise UsageError(f"--out-bag: {args.out_bag!r} exists: --overwrite replaces it (at the "
+                         "run's end), or give another file")
+    if (args.folder is None and args.bag is None and args.calib is None and args.rig is None
+            and args.focal is None):
+        raise UsageError("--out-bag: needs the camera's focal length and baseline (the bag's "
+                         "depth, disparity and points are metric): give --calib, --rig, or "
+                         "--focal and --baseline")
+    check_writable()
+
+
 def _check_output_options(args: argparse.Namespace) -> None:
+    if args.out_bag is not None:
+        _check_out_bag(args)
     if not 0 <= args.min_confidence <= 1:
         raise UsageError(f"--min-confidence: expected a number in [0, 1], got "
                          f"{args.min_confidence}")
@@ -315,16 +385,12 @@ def run(args: argparse.Namespace) -> int:
                              "(--calib or --rig) to leave the rectified camera's frame")
         return loaded
 
-    out = Path(args.out)
+    out = OutputFolder(args, frames)  # a folder made with other options is refused here
     todo = frames
     if folder and not args.overwrite:
-        for kind in OUTPUT_KINDS:
-            remove_stale_temporaries(out / kind)
-        todo = [f for f in frames if not outputs_complete(out, f, args)]
-        if len(todo) < len(frames):
-            print(f"lsn infer: {len(frames) - len(todo)} of {len(frames)} frames already have "
-                  f"all their outputs under {str(out)!r}: skipped (--overwrite to redo them)",
-                  flush=True)
+        for temporaries in out.temporary_folders():
+            remove_stale_temporaries(temporaries)
+        todo = out.undone(frames)
     failed: list[str] = []
 
     def attempt(frame: Frame) -> LoadedFrame | None:
@@ -348,6 +414,7 @@ def run(args: argparse.Namespace) -> int:
         return _summary(failed, len(todo))
     net = load_model_from_args(args, device)
     _say_confidence(net, args, first)
+    out.begin(net)  # lsn-run.json, the --out-bag bag
     position = {id(f): i + 1 for i, f in enumerate(todo)}
     started = time.perf_counter()
     done = 0
@@ -355,28 +422,39 @@ def run(args: argparse.Namespace) -> int:
     writing = None
     # the next frame is read and the last one written in background threads while the
     # network runs on this one
-    with ThreadPoolExecutor(1, thread_name_prefix="lsn-read") as reader, \
-            ThreadPoolExecutor(1, thread_name_prefix="lsn-write") as writer:
-        current: tuple[Frame, LoadedFrame | None] | None = (frame, first)
-        while current is not None:
-            frame, loaded = current
-            upcoming = next(frames_left, None)
-            reading = None if upcoming is None else reader.submit(attempt, upcoming)
-            if loaded is not None:
-                begin = time.perf_counter()
-                result = _fuse(loaded, net, args, max_disparity, frame, failed, folder)
-                if writing is not None:
-                    too_deep.append(writing.result())  # an error writing it stops the run
-                    writing = None
-                if result is not None:
-                    done += 1
-                    writing = writer.submit(_write, out, frame, loaded, result, args,
-                                            f"[{position[id(frame)]}/{len(todo)}]", begin,
-                                            started, done)
-            current = None if reading is None else (upcoming, reading.result())
-        if writing is not None:
-            too_deep.append(writing.result())
-    return _summary(failed, len(todo), too_deep)
+    try:
+        with ThreadPoolExecutor(1, thread_name_prefix="lsn-read") as reader, \
+                ThreadPoolExecutor(1, thread_name_prefix="lsn-write") as writer:
+            current: tuple[Frame, LoadedFrame | None] | None = (frame, first)
+            while current is not None:
+                frame, loaded = current
+                upcoming = next(frames_left, None)
+                reading = None if upcoming is None else reader.submit(attempt, upcoming)
+                if loaded is not None:
+                    begin = time.perf_counter()
+                    result = _fuse(loaded, net, args, max_disparity, frame, failed, folder)
+                    if writing is not None:
+                        too_deep.append(writing.result())  # an error writing it stops the run
+                        writing = None
+                    if result is not None:
+                        done += 1
+                        writing = writer.submit(_write, out, frame, loaded, result, args,
+                                                f"[{position[id(frame)]}/{len(todo)}]", begin,
+                                                started, done)
+                current = None if reading is None else (upcoming, reading.result())
+            if writing is not None:
+                too_deep.append(writing.result())
+    except KeyboardInterrupt:  # Ctrl-C: the pools have finished the frame being written
+        earlier = len(frames) - len(todo)
+        print(f"lsn infer: stopped (Ctrl-C): {done} of {len(todo)} frames written"
+              + (f" ({earlier} more were done before)" if earlier else "")
+              + ("; run the same command again to go on from there" if folder else "")
+              + (" (--out-bag: the bag holds the frames written; a rerun makes it again "
+                 "whole)" if args.out_bag else ""), file=sys.stderr, flush=True)
+        out.finish()
+        return 130
+    out.finish()
+    return _summary(failed, len(todo), too_deep, args.depth_format)
 
 
 def _say_confidence(net, args: argparse.Namespace, first: LoadedFrame) -> None:
@@ -449,39 +527,36 @@ def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, fra
         return None
 
 
-def _write(out: Path, frame: Frame, loaded: LoadedFrame, result, args: argparse.Namespace,
-           where: str, begin: float, started: float, done: int) -> int:
-    """Write one frame's outputs and print its line (in the writer thread); return its pixels
-    with a depth beyond a KITTI depth PNG's range, written as 0."""
-    cloud = None
-    if args.pointcloud:
-        cloud = CloudOptions(loaded.left, loaded.principal, args.max_depth,
-                             loaded.calibration, args.points_frame)
-    written = write_outputs(out, frame.name, result.disparity, loaded.camera, args.color_max,
-                            confidence=result.confidence, min_confidence=args.min_confidence,
-                            cloud=cloud)
+def _write(out: OutputFolder, frame: Frame, loaded: LoadedFrame, result,
+           args: argparse.Namespace, where: str, begin: float, started: float, done: int) -> int:
+    """Write one frame's outputs (and its messages into the --out-bag bag) and print its line
+    (in the writer thread); return its pixels with a depth beyond the depth format's range,
+    written as 0."""
+    written = out.write(frame, loaded, result)
     now = time.perf_counter()
     print(f"{where} {frame.name}: {size_text(*loaded.left.shape[:2])}, "
           f"{loaded.lidar_points} Lidar points"
           + (f" ({loaded.lidar_hidden} hidden by nearer ones removed)" if loaded.lidar_hidden
              else "")
-          + (f", {written.too_deep} px beyond {PNG_MAX:.3f} m written as 0 in depth/"
-             if written.too_deep else "") + f", {now - begin:.1f} s, "
+          + (f", {written.too_deep} px beyond {out.depth_format.limit:.3f} m written as 0 in "
+             "depth/" if written.too_deep else "") + f", {now - begin:.1f} s, "
           f"{done / (now - started):.2f} frames/s -> "
           + ", ".join(str(p) for p in written.paths.values()), flush=True)
     return written.too_deep
 
 
-def _summary(failed: list[str], total: int, too_deep: list[int] | tuple[int, ...] = ()) -> int:
+def _summary(failed: list[str], total: int, too_deep: list[int] | tuple[int, ...] = (),
+             depth_format: str = "kitti") -> int:
     """Exit code 0, or 1 with a line naming the frames that were skipped for bad input; a
     warning first counting the pixels (``too_deep``: of each written frame) whose depth was
-    beyond a KITTI depth PNG's range and written as 0."""
+    beyond the range of ``depth_format``'s files and written as 0."""
     deep = [count for count in too_deep if count]
     if deep:
+        form = DEPTH_FORMATS[depth_format]
         print(f"lsn infer: warning: {sum(deep)} pixels in {len(deep)} of {len(too_deep)} "
-              f"frames had a depth beyond {PNG_MAX:.3f} m, the most a KITTI depth PNG holds "
-              "(m x 256 in 16 bits): written as 0 (no value) in depth/ and depth_sigma/ (their "
-              "disparity is in disparity/)", file=sys.stderr, flush=True)
+              f"frames had a depth beyond {form.limit:.3f} m, the most {form.holds} holds: "
+              "written as 0 (no value) in depth/ and depth_sigma/ (their disparity is in "
+              "disparity/; --depth-format m32 holds any depth)", file=sys.stderr, flush=True)
     if not failed:
         return 0
     names = ", ".join(repr(name) for name in failed[:10]) + (", ..." if len(failed) > 10 else "")

@@ -5,7 +5,9 @@
 ``PointCloud2``; :mod:`lsn.recordings.bag` pairs each left image with the right image and the
 scan nearest in time (header stamps, within tolerances), counts what it drops for lack of a
 partner, and reads each frame's three messages when it is asked for (ROS 1 ``.bag``, ROS 2
-``.db3`` or ``.mcap`` bag folders).
+``.db3`` or ``.mcap`` bag folders); :mod:`lsn.recordings.calibration` reads the bag's own
+calibration: the cameras' ``sensor_msgs/CameraInfo`` and the Lidar -> camera transform of its
+tf tree (``/tf_static``, ``/tf``; REP 103's optical frames).
 """
 
 from lsn.recordings.bag import BagFrame, Pairing, bag_frames

@@ -20,7 +20,8 @@
   ``distortion_coefficients``, ``rectification_matrix`` R1 / R2, ``projection_matrix`` P1 /
   P2 with ``P2[0, 3] = -f B``): the stereo R, T are those of the rectification,
   ``R = R2^T R1``, ``T = -R2^T (B, 0, 0)``, and the rectification (R1, R2, f, cx, cy) is
-  ROS's own, so the images match ``stereo_image_proc``'s.
+  ROS's own, so the images match ``stereo_image_proc``'s. :func:`ros_rig` reads the same
+  fields from two messages of a recording (:mod:`lsn.recordings.calibration`).
 
 The distortion models are OpenCV's two (:data:`DISTORTION_MODELS`): ``plumb_bob``,
 ``rational_polynomial`` and ``radtan`` are ``cv2``'s radial-tangential model,
@@ -215,12 +216,12 @@ def read_extrinsic(value: Any, K_left: Any = None) -> np.ndarray:
     return np.vstack([array[:3], [0.0, 0.0, 0.0, 1.0]])
 
 
-def _rig(path: Path, *args: Any, **options: Any) -> Rig:
-    """``Rig(*args, **options)``, its errors naming the file ``path``."""
+def _rig(where: str, *args: Any, **options: Any) -> Rig:
+    """``Rig(*args, **options)``, its errors prefixed by ``where`` (``rig: 'stereo.yaml'``)."""
     try:
         return Rig(*args, **options)
     except InputError as error:
-        raise InputError(f"rig: {str(path)!r}: {error}") from None
+        raise InputError(f"{where}: {error}") from None
 
 
 def _from_opencv_keys(found: dict[str, Any], path: Path, options: dict) -> Rig:
@@ -253,7 +254,7 @@ def _from_opencv_keys(found: dict[str, Any], path: Path, options: dict) -> Rig:
                                              np.asarray(found["R2"]).reshape(3, 3)))
     name = found.get("distortion_model", "fisheye" if found.get("fisheye_model") else "radtan")
     options.setdefault("model", _model_of(name, f"rig: {str(path)!r} distortion_model"))
-    return _rig(path, np.asarray(found["K1"]).reshape(3, 3), found["D1"],
+    return _rig(f"rig: {str(path)!r}", np.asarray(found["K1"]).reshape(3, 3), found["D1"],
                 np.asarray(found["K2"]).reshape(3, 3), found["D2"],
                 np.asarray(found["R"]).reshape(3, 3), found["T"], size, **options)
 
@@ -276,11 +277,19 @@ def _from_kalibr(found: dict, path: Path, options: dict) -> Rig:
     options.setdefault("model", _pair_model(
         *(found[name].get("distortion_model", "radtan") for name in ("cam0", "cam1")),
         *(f"rig: {str(path)!r} {name}.distortion_model" for name in ("cam0", "cam1"))))
-    return _rig(path, cams[0][0], cams[0][1], cams[1][0], cams[1][1], transform[:3, :3],
-                transform[:3, 3], cams[0][2], **options)
+    return _rig(f"rig: {str(path)!r}", cams[0][0], cams[0][1], cams[1][0], cams[1][1],
+                transform[:3, :3], transform[:3, 3], cams[0][2], **options)
 
 
-def _from_ros(left: dict, right: dict, path: Path, right_path: Path, options: dict) -> Rig:
+def ros_rig(left: dict, right: dict, where: str, where_right: str, **options: Any) -> Rig:
+    """A :class:`~lsn.rig.rig.Rig` from the two cameras' ROS ``sensor_msgs/CameraInfo`` in
+    ``camera_calibration``'s YAML layout (``image_width``, ``image_height`` px,
+    ``distortion_model``, ``camera_matrix`` K (3, 3) px, ``distortion_coefficients`` D,
+    ``rectification_matrix`` R1 / R2 (3, 3), ``projection_matrix`` P1 / P2 (3, 4) px, each
+    matrix a ``{data: [...]}`` or a nested list): a pair of files, or of messages
+    (:mod:`lsn.recordings.calibration`). ``where`` and ``where_right`` name the two in errors
+    (``rig: 'left.yaml'``, ``--right-info '/right/camera_info'``); ``options``: the
+    :class:`Rig`'s."""
     K1 = _matrix_of(left["camera_matrix"], 3, 3, "camera_matrix")
     K2 = _matrix_of(right["camera_matrix"], 3, 3, "right camera_matrix")
     D1, D2 = (np.ravel(np.asarray(info["distortion_coefficients"]["data"], np.float64))
@@ -291,8 +300,8 @@ def _from_ros(left: dict, right: dict, path: Path, right_path: Path, options: di
     P2 = _matrix_of(right["projection_matrix"], 3, 4, "right projection_matrix")
     baseline = -P2[0, 3] / P2[0, 0]
     if not baseline > 0:
-        raise InputError(f"right: {str(path)!r}'s right projection_matrix has P[0, 3] = "
-                         f"{P2[0, 3]:.6g}, expected -f B < 0 (the right camera's file?)")
+        raise InputError(f"{where_right}: its projection_matrix has P[0, 3] = {P2[0, 3]:.6g}, "
+                         f"expected -f B < 0 (is it the right camera's?)")
     R = R2.T @ R1
     T = -R2.T @ np.array([baseline, 0.0, 0.0])
     size = (int(left["image_height"]), int(left["image_width"]))
@@ -300,9 +309,8 @@ def _from_ros(left: dict, right: dict, path: Path, right_path: Path, options: di
     options.setdefault("rectification", (R1, R2))
     options.setdefault("model", _pair_model(
         *(info.get("distortion_model", "plumb_bob") for info in (left, right)),
-        *(f"{arg}: {str(p)!r} distortion_model" for arg, p in (("rig", path),
-                                                              ("right", right_path)))))
-    return _rig(path, K1, D1, K2, D2, R, T, size, **options)
+        f"{where} distortion_model", f"{where_right} distortion_model"))
+    return _rig(where, K1, D1, K2, D2, R, T, size, **options)
 
 
 def read_rig(path: PathLike, right: PathLike | None = None, *, lidar: Any = None,
@@ -322,7 +330,8 @@ def read_rig(path: PathLike, right: PathLike | None = None, *, lidar: Any = None
 
 def _read_rig_file(path: Path, right: PathLike | None, options: dict) -> Rig:
     if right is not None:
-        return _from_ros(_yaml(path), _yaml(Path(right)), path, Path(right), options)
+        return ros_rig(_yaml(path), _yaml(Path(right)), f"rig: {str(path)!r}",
+                       f"right: {str(Path(right))!r}", **options)
     found = _opencv(path)
     if found is not None and "K1" in found:
         return _from_opencv_keys(found, path, options)

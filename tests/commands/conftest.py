@@ -105,3 +105,12 @@ def measured():
 
     with measuring():
         yield
+
+
+def make_folder(root: Path, small_pair, names) -> Path:
+    """A StereoFolder of ``small_pair`` (``left/NAME.png``, ``right/NAME.png``) once a name."""
+    for name in names:
+        for side, path in zip(("left", "right"), small_pair):
+            (root / side).mkdir(parents=True, exist_ok=True)
+            (root / side / f"{name}.png").write_bytes(path.read_bytes())
+    return root

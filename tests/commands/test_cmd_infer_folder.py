@@ -12,18 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+from conftest import make_folder
+
 from lsn.files import remove_stale_temporaries
 from lsn.io import read_disparity_png
 
-KINDS = ("disparity", "color")  # no confidence: lsn.fuse withholds the tiny model's
-
-
-def make_folder(root: Path, small_pair, names) -> Path:
-    for name in names:
-        for side, path in zip(("left", "right"), small_pair):
-            (root / side).mkdir(parents=True, exist_ok=True)
-            (root / side / f"{name}.png").write_bytes(path.read_bytes())
-    return root
+KINDS = ("disparity", "color", "rect")  # no confidence: lsn.fuse withholds the tiny model's
 
 
 def outputs(out: Path) -> dict[str, bytes]:
@@ -88,7 +82,7 @@ def test_killed_with_sigkill_then_resumed(model_args, small_pair, tmp_path):
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and process.poll() is None:
-        if len(list((out / "color").glob("*.png"))) >= 2:
+        if len(list((out / "disparity").glob("*.png"))) >= 2:  # written last: frames whole
             break
         time.sleep(0.01)
     assert process.poll() is None, process.stderr.read().decode()
