@@ -39,7 +39,7 @@ import numpy as np
 
 from lsn.alignment.edges import edge_map, edge_score, scan_discontinuities
 from lsn.alignment.stereo_agreement import agreement, disagreement, stereo_disparity
-from lsn.data.calibration import Calibration
+from lsn.data.calibration import Calibration, as_calibration
 from lsn.errors import InputError
 
 ROTATION_TOLERANCE = 0.3
@@ -384,7 +384,7 @@ def as_points(points: Any, name: str = "points") -> np.ndarray:
     return points
 
 
-def check_calibration(left: Any, right: Any, points: Any, calibration: Calibration, *,
+def check_calibration(left: Any, right: Any, points: Any, calibration: Calibration | str, *,
                       search: Sequence[tuple[float, float]] = SEARCH_STAGES
                       ) -> CalibrationCheck:
     """How well the scan ``points`` agrees with the pair under ``calibration``, the best
@@ -393,9 +393,11 @@ def check_calibration(left: Any, right: Any, points: Any, calibration: Calibrati
     Args:
         left, right: the rectified pair, uint8 (H, W, 3) or (H, W) (or floats in [0, 1]).
         points: (N, 3|4) the scan in the Lidar's frame, m, in any order.
-        calibration: the rig's :class:`~lsn.data.calibration.Calibration`.
+        calibration: the rig's :class:`~lsn.data.calibration.Calibration`, or a calibration
+            file (:func:`lsn.data.read_calibration`, as :func:`lsn.fuse` takes it).
         search: the bounds searched in turn, ``(deg, m)`` each (:data:`SEARCH_STAGES`).
     """
+    calibration = as_calibration(calibration)
     left, right = as_pair(left, right)
     points = as_points(points)
     stages = check_stages(search)

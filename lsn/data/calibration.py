@@ -347,6 +347,20 @@ def read_calibration(path: PathLike, *, cameras: Sequence[int] = (2, 3)) -> Cali
                      f"{sorted(values)}; expected {CALIBRATION_FORMATS}")
 
 
+
+def as_calibration(calibration: Any, name: str = "calibration") -> Calibration:
+    """``calibration`` as a :class:`Calibration`: one as it is, a path read by
+    :func:`read_calibration`; anything else an :class:`~lsn.errors.InputTypeError` naming
+    ``name`` (the one rule of :func:`lsn.fuse` and :func:`lsn.check_calibration`)."""
+    from lsn.errors import InputTypeError
+
+    if isinstance(calibration, (str, Path)):
+        return read_calibration(calibration)
+    if not isinstance(calibration, Calibration):
+        raise InputTypeError(f"{name}: expected an lsn.data.Calibration or a calibration "
+                             f"file, got {type(calibration).__name__}")
+    return calibration
+
 def write_calibration(path: PathLike, calibration: Calibration) -> None:
     """Write ``calibration`` in lsn's format (``key: numbers`` lines), atomically.
 

@@ -35,7 +35,8 @@ from lsn.pipeline.confidence_domain import is_measuring, setting, withheld
 from lsn.pipeline.disparity_range import DisparityRange, round_up16, using_range
 from lsn.errors import ConfidenceWithheld, InputError
 from lsn.factory import create_model
-from lsn.pipeline.inference import default_device, predict, right_lidar_from_left, working_range
+from lsn.pipeline.inference import (default_device, predict, right_lidar_from_left,
+                                    usable_device, working_range)
 from lsn.pipeline.inputs import as_disparity, as_image, lidar_maps_from_points, prepare_pair
 from lsn.pipeline.resize import resize_map, resize_nearest, upsample_disparity
 from lsn.io import to_uint8
@@ -311,7 +312,7 @@ def fuse(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any = None,
     if isinstance(model, torch.nn.Module):
         dev = next(model.parameters()).device
     else:
-        dev = default_device() if device is None else torch.device(device)
+        dev = default_device() if device is None else usable_device(device)
     matcher = None if classical is None else _matcher_on(classical, dev)
     with seeded(seed, dev):  # random weights (pretrained=False); the caller's state is kept
         net = model if isinstance(model, torch.nn.Module) else create_model(

@@ -31,7 +31,7 @@ from torch import Tensor
 
 from lsn.pipeline.confidence import LIDAR_WEIGHT, Scores, blend, capture_scores, network_confidence
 from lsn.pipeline.disparity_range import DisparityRange, choose_range, using_range
-from lsn.errors import InputError
+from lsn.errors import InputError, InputTypeError
 from lsn.pipeline.inputs import as_disparity, prepare_pair
 from lsn.io import to_uint8
 from lsn.pipeline.resize import resize_map, upsample_disparity
@@ -63,6 +63,34 @@ def right_lidar_from_left(lidar_left: Any) -> Tensor:
 def default_device() -> torch.device:
     """``cuda`` when a CUDA device is available, else ``cpu``."""
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def usable_device(value: Any, name: str = "device") -> torch.device:
+    """``value`` (a ``torch.device`` or its name) as a device this torch can compute on, or
+    an :class:`~lsn.errors.InputError` naming ``name``: an unknown name, ``meta`` (no data),
+    a CUDA index beyond the devices present, or a backend (``mps``, ``xpu``, ...) this
+    machine or build lacks."""
+    try:
+        device = torch.device(value)
+    except (RuntimeError, TypeError) as error:
+        raise InputError(f"{name}: expected a torch device such as 'cpu' or 'cuda:0', got "
+                         f"{value!r} ({error})") from None
+    if device.type == "cpu":
+        return device
+    if device.type == "meta":
+        raise InputError(f"{name}: expected a device that holds data ('cpu', 'cuda'), got "
+                         "'meta' (shapes only)")
+    if device.type == "cuda" and device.index is not None and torch.cuda.is_available() and \
+            device.index >= torch.cuda.device_count():
+        raise InputError(f"{name}: {str(device)!r} asked for, but this machine has "
+                         f"{torch.cuda.device_count()} CUDA device(s)")
+    try:
+        torch.zeros(1, device=device)
+    except (RuntimeError, AssertionError, AttributeError) as error:
+        reason = " ".join(str(error).split())[:160]
+        raise InputError(f"{name}: {str(device)!r} asked for, but this machine or torch build "
+                         f"cannot use it ({reason}); 'cpu' always works") from None
+    return device
 
 
 # -- prediction -----------------------------------------------------------------------------
@@ -163,6 +191,12 @@ def predict(model: torch.nn.Module, left: Any, right: Any, lidar_left: Any = Non
         ``(1, 1, H, W)`` float32 disparity in pixels, on the model's device (or a
         :class:`PredictResult` holding it).
     """
+    if not isinstance(model, torch.nn.Module):
+        what = (f"a {model.dtype} array of shape {model.shape}" if hasattr(model, "shape")
+                else type(model).__name__)
+        raise InputTypeError(f"model: expected the network as predict's first argument "
+                             f"(lsn.create_model gives one), got {what}; to give the pair "
+                             f"first, lsn.fuse(left, right, lidar) builds its own network")
     net = model
     if return_confidence is not None:
         warnings.warn("predict(return_confidence=True) is now predict(return_details=True), "

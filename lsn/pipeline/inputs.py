@@ -176,15 +176,11 @@ def lidar_maps_from_points(points: Any, calibration: Any, size: tuple[int, int],
     Lidar's frame (:func:`as_points`), projected with ``calibration`` (a
     :class:`lsn.data.Calibration`, or a calibration file :func:`lsn.data.read_calibration`
     reads) into images of ``size = (H, W)``; z-buffered (the nearest point wins a pixel)."""
-    from lsn.data.calibration import Calibration, read_calibration
+    from lsn.data.calibration import as_calibration
     from lsn.data.geometry import lidar_disparity_maps
 
     cloud = as_points(points, name)
-    if isinstance(calibration, (str, Path)):
-        calibration = read_calibration(calibration)
-    if not isinstance(calibration, Calibration):
-        raise InputTypeError(f"calibration: expected an lsn.data.Calibration or a calibration "
-                             f"file, got {_describe(calibration)}")
+    calibration = as_calibration(calibration)
     maps = lidar_disparity_maps(cloud, calibration, *size)
     if not any(bool((m > 0).any()) for m in maps):
         import warnings
