@@ -14,7 +14,8 @@ import sys
 
 from lsn.errors import LsnError
 
-COMMANDS = ("demo", "train", "infer", "eval", "export", "list", "spec", "check_calibration")
+COMMANDS = ("demo", "train", "infer", "eval", "export", "list", "spec", "check_calibration",
+            "view")
 """Module names under ``lsn.commands``."""
 
 
