@@ -17,7 +17,7 @@ EXAMPLE = """lsn eval kitti2015 data/kitti2015 --checkpoint runs/a/last.pt --jso
 lsn eval kitti2015 data/kitti2015 --classical none      # the network alone (lsn.predict)
 lsn eval kitti141 data/kitti_raw --arg stereo_root=data/kitti2015 --arg pairs=kitti141.txt
 lsn eval kitti2015 data/kitti2015 --protocol paper   # the paper's Table 1 (its own protocol)
-lsn eval middlebury data/middlebury2014 --arg split=trainingQ --max-frames 5 --scale 0.5
+lsn eval middlebury data/MiddEval3/trainingQ --arg 'scenes=["Adirondack"]' --scale 0.5
 lsn eval folder my_rig/ --arg focal=721.5 --arg baseline=0.54   # needs gt_left/*.png
 lsn eval synthetic --arg length=50 --arg seed=1000 --arg 'size=[192,384]'  # generated: no folder"""
 

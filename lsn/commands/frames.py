@@ -29,6 +29,15 @@ class Frame:
     # pair, or the lsn.rig.Rig that rectifies its raw pair (instead of load_frame's rig)
     calibration: object = None
     rig: object = None
+    recording: Path | None = None  # the bag or folder it is of (--bag, --folder), or None
+    stamp: int | None = None  # a recording's left image's header stamp, ns
+
+
+def recording_name(path: Path) -> str:
+    """The name of a recording's subfolder when several go to one output folder: a bag's stem
+    (``drive.mcap``, ``drive.bag``, a ROS 2 bag folder ``drive``: ``drive``), a folder's
+    name."""
+    return path.stem if path.is_file() else path.name
 
 
 def existing(path: str | Path | None, what: str) -> Path | None:
@@ -162,7 +171,7 @@ def add_bag_calibration_options(parser: argparse.ArgumentParser) -> None:
                         "the CameraInfo pair rectifies them)")
 
 
-def bag_calibrations(args, found) -> list[tuple[object, object]]:
+def bag_calibrations(args, found, bag=None) -> list[tuple[object, object]]:
     """Each bag frame of ``found`` (:class:`lsn.recordings.BagFrame`) with the calibration
     the bag holds (:mod:`lsn.recordings.calibration`) where the options give none, as
     ``(calibration, rig)`` for :class:`Frame`:
@@ -179,7 +188,7 @@ def bag_calibrations(args, found) -> list[tuple[object, object]]:
     left image's (REP 103 optical frames, :mod:`lsn.recordings.calibration`), at each frame's
     left stamp where a ``/tf`` transform is on the way; ``--lidar-extrinsic`` replaces it.
     A line says what was read; what the frames need and the bag lacks is one error, before
-    any frame is read."""
+    any frame is read. ``bag``: the bag's path (default ``args.bag``)."""
     from dataclasses import replace
 
     from lsn.recordings.calibration import (camera_info_rig, is_optical, is_rectified_topic,
@@ -201,8 +210,8 @@ def bag_calibrations(args, found) -> list[tuple[object, object]]:
         rig = rig_from_args(args)
         if rig.T_lidar_to_left is not None:
             return keep
-    recorded = read_recorded_calibration(args.bag, args.left_topic, args.right_topic,
-                                         args.lidar, left_info=args.left_info,
+    recorded = read_recorded_calibration(args.bag if bag is None else bag, args.left_topic,
+                                         args.right_topic, args.lidar, left_info=args.left_info,
                                          right_info=args.right_info, cameras=rig is None)
     cameras = (recorded.left, recorded.right)
     if rig is None and None in cameras:

@@ -13,7 +13,18 @@ by ``2**bits - 1``, ``--bit-depth`` or the pair's own range, said on a line); ``
 unrectified images with their OpenCV, Kalibr or ROS calibration (:mod:`lsn.rig`);
 ``--folder`` also takes a KITTI raw drive as downloaded.
 
-Outputs, one file per frame under ``--out`` (the frame's name is the left image's stem)::
+Several recordings run as one: ``--bag A.mcap B.bag ...`` or ``--folder D1 D2 ...`` (each bag
+opened once, its stamps paired once: :class:`lsn.recordings.bag.OpenBag`); into one
+``--out`` their frames are named ``RECORDING/NAME``, the recording's name its bag's stem or
+its folder's name (:func:`lsn.commands.frames.recording_name`), a frame's NAME as with one
+recording (a bag's: its left stamp in ns). A later run may add recordings to such a folder
+with the same other options (:mod:`lsn.commands.manifest`). ``--shard I/N`` makes every N-th
+frame from the I-th (0-based) of the run's frames, the recordings in the order of their
+absolute paths and each one's frames in their order: N processes (a Slurm array's tasks) with
+I = 0 .. N-1 and the same options make every frame once, into one ``--out``.
+
+Outputs, one file per frame under ``--out`` (the frame's name is the left image's stem;
+``RECORDING/NAME`` with several recordings)::
 
     OUT/disparity/NAME.png   KITTI 16-bit disparity (px x 256, 0 = no value), the input's size
     OUT/depth/NAME.png       KITTI 16-bit depth (m x 256, 0 = no value), where focal and
@@ -91,6 +102,7 @@ import sys
 import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 
 from lsn.commands import UsageError, add_runtime_options, apply_runtime_options
@@ -115,17 +127,21 @@ lsn infer l.png r.png --model lidarstereonet --checkpoint runs/a/last.pt --devic
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("left", nargs="?", help="rectified left image (.png, .jpg, ...)")
     parser.add_argument("right", nargs="?", help="rectified right image, the same size")
-    parser.add_argument("--folder", default=None,
-                        help="instead of a pair: a folder with left/ and right/ images (same "
-                        "file names) and optionally lidar_left/*.png, lidar_right/*.png, "
-                        "points/*.bin, calib.txt or calib/NAME.txt (lsn.data.StereoFolder's "
-                        "layout); or a KITTI raw drive as downloaded (image_02/data, "
-                        "image_03/data, velodyne_points/data, the date folder's calibration)")
-    parser.add_argument("--bag", default=None,
-                        help="instead of a pair: a ROS bag (ROS 1 .bag, ROS 2 .db3/.mcap "
-                        "folder; pip install 'lsn[ros]') with --left and --right image topics "
-                        "and --lidar a PointCloud2 topic; each left image is paired with the "
-                        "right image and the scan nearest in time. The calibration is the "
+    parser.add_argument("--folder", nargs="+", default=None, metavar="DIR",
+                        help="instead of a pair: folders (one or more) each with left/ and "
+                        "right/ images (same file names) and optionally lidar_left/*.png, "
+                        "lidar_right/*.png, points/*.bin, calib.txt or calib/NAME.txt "
+                        "(lsn.data.StereoFolder's layout); or a KITTI raw drive as downloaded "
+                        "(image_02/data, image_03/data, velodyne_points/data, the date "
+                        "folder's calibration); with several, each frame is named FOLDER/NAME "
+                        "under --out")
+    parser.add_argument("--bag", nargs="+", default=None, metavar="BAG",
+                        help="instead of a pair: ROS bags, one or more (ROS 1 .bag, ROS 2 "
+                        ".db3/.mcap folder; pip install 'lsn[ros]'; with several each frame is "
+                        "named BAG/STAMP under --out, BAG the bag's stem) with --left and "
+                        "--right image topics and --lidar a PointCloud2 topic; each left image "
+                        "is paired with the right image and the scan nearest in time. The "
+                        "calibration is the "
                         "bag's: the cameras' CameraInfo, the Lidar's transform from /tf_static "
                         "and /tf (by the headers' frame_id); --calib, --rig or "
                         "--lidar-extrinsic replace it")
@@ -212,6 +228,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "recording's left image's; files: stamped at 10 Hz by their index); "
                         "needs the camera (a calibration, or --focal and --baseline) and pip "
                         "install 'lsn[ros]'")
+    parser.add_argument("--shard", default=None, metavar="I/N",
+                        help="with --folder or --bag: make only every N-th frame from the I-th "
+                        "(0 <= I < N) of all the recordings' frames (in a fixed order), for "
+                        "N processes into one --out, e.g. a Slurm array: --shard "
+                        "$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT")
+    parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                        help="with --folder or --bag: run on a Ray cluster (pip install "
+                        "'lsn[ray]'), ADDRESS 'auto' or ray://HOST:10001 (default: the one "
+                        "RAY_ADDRESS names, else a local one), as one --shard a task, each "
+                        "on one GPU where the cluster has them (else one CPU), the workers "
+                        "writing into --out (a folder they all see)")
     add_model_options(parser)
     add_runtime_options(parser)
 
@@ -237,15 +264,35 @@ def _max_disparity(value: str) -> float | str | None:
     return number
 
 
-def _bag_frames(args: argparse.Namespace) -> list[Frame]:
-    """The frames of ``--bag`` (:func:`lsn.recordings.bag_frames`), its pairing printed,
-    each with the bag's calibration where the options give none
-    (:func:`lsn.commands.frames.bag_calibrations`)."""
+def _shard(value: str | None) -> tuple[int, int]:
+    """``--shard I/N`` as ``(I, N)``, 0 <= I < N (None: ``(0, 1)``, every frame)."""
+    if value is None:
+        return 0, 1
+    index, _, count = value.partition("/")
+    if not (index.isdigit() and count.isdigit() and int(index) < int(count)):
+        raise UsageError(f"--shard: expected I/N, two whole numbers with 0 <= I < N (this "
+                         f"process's shard of N, e.g. 0/4), got {value!r}")
+    return int(index), int(count)
+
+
+def _recordings(paths: list[str], option: str) -> list[Path]:
+    """The recordings of ``--bag`` or ``--folder``, each once, in the order of their absolute
+    paths (what ``--shard`` counts frames in)."""
+    found = {existing(path, option).resolve(): None for path in paths}
+    return sorted(found)
+
+
+def _bag_frames(args: argparse.Namespace, opened: list | None = None) -> list[Frame]:
+    """The frames of ``--bag``'s bags (:func:`lsn.recordings.bag_frames`, in the order of
+    :func:`_recordings`), each bag's pairing printed, each frame with its bag's calibration
+    where the options give none (:func:`lsn.commands.frames.bag_calibrations`). Each bag is
+    opened once, its frames read from it; ``opened`` (a list) gets its
+    :class:`lsn.recordings.bag.OpenBag` to close (else it closes when collected)."""
     from lsn.commands.frames import bag_calibrations
     from lsn.recordings import bag_frames
 
     if args.left is not None or args.folder is not None:
-        raise UsageError("--bag: give a bag, a folder or LEFT RIGHT, one of them")
+        raise UsageError("--bag: give bags, folders or LEFT RIGHT, one of them")
     if not args.left_topic or not args.right_topic:
         raise UsageError("--bag: needs --left TOPIC and --right TOPIC (the two image topics; "
                          "--lidar TOPIC for the PointCloud2)")
@@ -254,17 +301,7 @@ def _bag_frames(args: argparse.Namespace) -> list[Frame]:
     if args.bit_depth is not None and not 1 <= args.bit_depth <= 16:
         raise UsageError(f"--bit-depth: expected the cameras' bits, 1 to 16, got "
                          f"{args.bit_depth}")
-    found, pairing = bag_frames(existing(args.bag, "--bag"), args.left_topic, args.right_topic,
-                                args.lidar, pair_tolerance=args.pair_tolerance,
-                                scan_tolerance=args.scan_tolerance)
-    print(f"lsn infer: {args.bag}: {pairing}; {len(found)} frames", flush=True)
-    if not found:
-        raise UsageError(f"--bag: no frame in {args.bag!r} has both images"
-                         + (" and a scan" if args.lidar else "") + " within the tolerances "
-                         f"(--pair-tolerance {args.pair_tolerance} s, --scan-tolerance "
-                         f"{args.scan_tolerance} s)")
     calib = existing(args.calib, "--calib")
-    recorded = bag_calibrations(args, found)
     said = None  # the bits of the 16-bit images last said
 
     def source(frame) -> tuple:
@@ -278,9 +315,26 @@ def _bag_frames(args: argparse.Namespace) -> list[Frame]:
                   f"{(1 << said) - 1} ({said} bits: {how})", flush=True)
         return images.left, images.right, images.scan
 
-    return [Frame(f.name, None, None, calib=calib, source=functools.partial(source, f),
-                  calibration=calibration, rig=rig)
-            for f, (calibration, rig) in zip(found, recorded)]
+    frames = []
+    given = {Path(b).resolve(): b for b in args.bag}
+    for bag in _recordings(args.bag, "--bag"):
+        found, pairing = bag_frames(bag, args.left_topic, args.right_topic, args.lidar,
+                                    pair_tolerance=args.pair_tolerance,
+                                    scan_tolerance=args.scan_tolerance)
+        if found and opened is not None:
+            opened.append(found[0].opened)
+        print(f"lsn infer: {given[bag]}: {pairing}; {len(found)} frames", flush=True)
+        if not found:
+            raise UsageError(f"--bag: no frame in {given[bag]!r} has both images"
+                             + (" and a scan" if args.lidar else "") + " within the tolerances "
+                             f"(--pair-tolerance {args.pair_tolerance} s, --scan-tolerance "
+                             f"{args.scan_tolerance} s)")
+        recorded = bag_calibrations(args, found, bag=bag)
+        frames += [Frame(f.name, None, None, calib=calib, source=functools.partial(source, f),
+                         calibration=calibration, rig=rig, recording=bag,
+                         stamp=f.stamps["left"])
+                   for f, (calibration, rig) in zip(found, recorded)]
+    return frames
 
 
 def _rig(args: argparse.Namespace, frames: list[Frame]):
@@ -303,8 +357,12 @@ def _check_out_bag(args: argparse.Namespace) -> None:
     if path.suffix != ".mcap":
         raise UsageError(f"--out-bag: expected a file name ending in .mcap (the bag is one "
                          f"mcap file), got {args.out_bag!r}")
-    if args.bag is not None and path.resolve() == Path(args.bag).resolve():
-        raise UsageError(f"--out-bag: {args.out_bag!r} is the input --bag: give another file")
+    if args.bag is not None and any(path.resolve() == Path(b).resolve() for b in args.bag):
+        raise UsageError(f"--out-bag: {args.out_bag!r} is an input --bag: give another file")
+    if args.shard is not None or args.ray is not None:
+        raise UsageError(f"--out-bag: not with --{'shard' if args.ray is None else 'ray'} "
+                         f"(each shard would write the whole bag {args.out_bag!r} of its "
+                         "frames): run without it")
     if path.exists() and not (args.overwrite and path.is_file()):
         raise UsageError(f"--out-bag: {args.out_bag!r} exists: --overwrite replaces it (at the "
                          "run's end), or give another file")
@@ -325,6 +383,9 @@ def _check_output_options(args: argparse.Namespace) -> None:
     if not args.max_depth > 0:
         raise UsageError(f"--max-depth: expected a positive number of metres, got "
                          f"{args.max_depth}")
+    if args.color_max is not None and not 0 < args.color_max < math.inf:
+        raise UsageError(f"--color-max: expected a positive finite disparity (px), got "
+                         f"{args.color_max}")
     if args.principal is not None:
         if args.focal is None:
             raise UsageError("--principal: only with --focal and --baseline (a calibration "
@@ -335,11 +396,21 @@ def _check_output_options(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    opened: list = []  # the bags of --bag, each open once for its frames' reads
+    try:
+        return _run(args, opened)
+    finally:
+        for bag in opened:
+            bag.close()
+
+
+def _run(args: argparse.Namespace, opened: list) -> int:
     from lsn.files import remove_stale_temporaries
 
     check_model_options(args)
+    shard = _shard(args.shard)
     if args.bag is not None:
-        frames = _bag_frames(args)
+        frames = _bag_frames(args, opened)
     elif args.left_topic or args.right_topic:
         raise UsageError("--left, --right: topics of a recording, only with --bag")
     elif args.bit_depth is not None:
@@ -349,7 +420,10 @@ def run(args: argparse.Namespace) -> int:
         if args.left is not None or args.lidar is not None:
             raise UsageError("--folder: give either a folder or LEFT RIGHT (with --lidar), "
                              "not both")
-        frames = folder_frames(Path(args.folder), tuple(args.cameras))
+        frames = []
+        for root in _recordings(args.folder, "--folder"):
+            frames += [replace(frame, recording=root)
+                       for frame in folder_frames(root, tuple(args.cameras))]
         calib = existing(args.calib, "--calib")
         if calib is not None:
             for frame in frames:
@@ -357,6 +431,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         if args.left is None or args.right is None:
             raise UsageError("expected LEFT and RIGHT images, or --folder DIR")
+        for option, value in (("--shard", args.shard), ("--ray", args.ray)):
+            if value is not None:
+                raise UsageError(f"{' '.join((option, value)).strip()}: of the frames of "
+                                 "--folder or --bag, not of one pair")
         left, right = existing(args.left, "LEFT"), existing(args.right, "RIGHT")
         frames = [Frame(left.stem, left, right, existing(args.lidar, "--lidar"),
                         existing(args.lidar_right, "--lidar-right"),
@@ -386,6 +464,15 @@ def run(args: argparse.Namespace) -> int:
         return loaded
 
     out = OutputFolder(args, frames)  # a folder made with other options is refused here
+    if args.ray is not None:
+        if args.shard is not None:
+            raise UsageError(f"--shard {args.shard}: not with --ray (it shards the run itself)")
+        return _run_on_ray(args, len(frames))
+    if shard != (0, 1):
+        index, count = shard
+        print(f"lsn infer: --shard {index}/{count}: frames {index + 1}, {index + 1 + count}, "
+              f"... of {len(frames)}: {len(frames[index::count])} frames", flush=True)
+        frames = frames[index::count]
     todo = frames
     if folder and not args.overwrite:
         for temporaries in out.temporary_folders():
@@ -455,6 +542,34 @@ def run(args: argparse.Namespace) -> int:
         return 130
     out.finish()
     return _summary(failed, len(todo), too_deep, args.depth_format)
+
+
+def _run_on_ray(args: argparse.Namespace, frames: int) -> int:
+    """``--ray``: the run's ``frames`` as Ray tasks (:class:`lsn.cluster.RayCluster`), each
+    task this command with ``--shard I/N`` (N: the cluster's GPUs where it has them and the
+    device is not ``cpu``, else its CPUs; at most ``frames``), its paths made absolute. Each
+    worker opens the bags and pairs their stamps once, skips the frames already done and
+    writes into ``--out``; the exit code is the tasks' largest."""
+    from lsn.cluster import RayCluster
+    from lsn.commands.manifest import PATH_OPTIONS, absolute
+    from lsn.errors import InputError
+
+    try:
+        with RayCluster(args.ray or None) as cluster:
+            gpus = args.device != "cpu" and cluster.slots(gpus=True) > 0
+            count = max(1, min(frames, cluster.slots(gpus)))
+            paths = {dest: absolute(getattr(args, dest)) for dest in PATH_OPTIONS}
+            paths["out"] = str(Path(args.out).resolve())  # the workers' folder, wherever they run
+            tasks = [argparse.Namespace(**{**vars(args), **paths, "shard": f"{i}/{count}",
+                                           "ray": None}) for i in range(count)]
+            print(f"lsn infer: --ray: {frames} frames as {count} tasks (--shard I/{count}), "
+                  f"each on one {'GPU' if gpus else 'CPU'}", flush=True)
+            codes = cluster.map(run, tasks, gpus=gpus)
+    except InputError as error:
+        raise UsageError(str(error)) from None
+    print(f"lsn infer: --ray: the {count} tasks' exit codes: {' '.join(map(str, codes))}",
+          flush=True)
+    return max(codes)
 
 
 def _say_confidence(net, args: argparse.Namespace, first: LoadedFrame) -> None:

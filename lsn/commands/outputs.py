@@ -231,9 +231,12 @@ class OutputFolder:
     ``camera_info.yaml`` and, with ``--out-bag``, the bag the frames go into too
     (:class:`lsn.recordings.writer.BagWriter`).
 
-    ``frames``: the run's frames, in their order. In the bag each is stamped with its left
-    image's header stamp where it comes from a recording (its name is that stamp in ns,
-    :mod:`lsn.recordings.bag`), else with its index at 10 Hz (:data:`FILE_PERIOD`).
+    ``frames``: the run's frames, in their order; where the folder holds several recordings
+    (the manifest's :attr:`~lsn.commands.manifest.Manifest.nested`) each frame's ``name``
+    becomes ``RECORDING/NAME`` here (:func:`lsn.commands.frames.recording_name`), its outputs
+    in a subfolder per recording. In the bag each is stamped with its left image's header
+    stamp where it comes from a bag (:attr:`Frame.stamp`, ns), else with its index at 10 Hz
+    (:data:`FILE_PERIOD`).
     """
 
     def __init__(self, args: argparse.Namespace, frames: list[Frame]) -> None:
@@ -243,15 +246,22 @@ class OutputFolder:
         self.manifest = Manifest(self.path, args)
         self.manifest.check(has_outputs=any(
             p.is_file() for kind in OUTPUT_KINDS for p in (self.path / kind).rglob("*")))
-        recording = args.bag is not None
-        self.stamps = {frame.name: int(frame.name) if recording else i * FILE_PERIOD
+        if self.manifest.nested:
+            from lsn.commands.frames import recording_name
+
+            for frame in frames:
+                frame.name = f"{recording_name(frame.recording)}/{frame.name}"
+        self.stamps = {frame.name: i * FILE_PERIOD if frame.stamp is None else frame.stamp
                        for i, frame in enumerate(frames)}
         self.bag = None
         self._camera: str | None = None  # the text of camera_info.yaml, once read or written
 
     def temporary_folders(self) -> list[Path]:
-        """The folders where a killed run may have left temporary files."""
-        return [self.path, self.path / "camera_info"] + [self.path / k for k in OUTPUT_KINDS]
+        """The folders where a killed run may have left temporary files: the output folder,
+        its kinds' folders and (several recordings) their subfolders, one per recording."""
+        kinds = [self.path / k for k in ("camera_info",) + OUTPUT_KINDS]
+        return [self.path] + kinds + [sub for kind in kinds if kind.is_dir()
+                                      for sub in sorted(kind.iterdir()) if sub.is_dir()]
 
     def undone(self, frames: list[Frame]) -> list[Frame]:
         """The frames to make (the others' outputs are all there, made with this run's
@@ -278,7 +288,7 @@ class OutputFolder:
 
             remove_stale_bags(self.args.out_bag)
             frame_id = (FILE_FRAME_ID if self.args.bag is None else
-                        header_frame_id(self.args.bag, self.args.left_topic))
+                        header_frame_id(self.args.bag[0], self.args.left_topic))
             self.bag = BagWriter(self.args.out_bag, frame_id)
 
     def _camera_info(self, name: str, camera) -> None:

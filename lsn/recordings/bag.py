@@ -18,11 +18,16 @@ Left images without a right partner and pairs without a scan are dropped and cou
 :meth:`BagFrame.load` is called, so a long recording is never held in memory; its ``name`` is
 the left stamp in nanoseconds, exactly (sortable, unique: what ``lsn infer`` names its outputs
 by, and resumes by).
+
+The bag is opened once (:class:`OpenBag`): the reader that paired the stamps stays open and
+every frame of :func:`bag_frames` reads its messages from it (seeking to their bag time), so a
+process opens and indexes each bag once; :meth:`OpenBag.close` closes it.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -86,6 +91,8 @@ class BagFrame:
     right: tuple[str, int]
     scan: tuple[str, int] | None = None
     stamps: dict[str, int] = field(default_factory=dict)
+    opened: "OpenBag | None" = field(default=None, repr=False, compare=False)
+    """The open bag it reads from (:func:`bag_frames`' own); None: opened for each read."""
 
     def load(self, bit_depth: int | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -102,7 +109,11 @@ class BagFrame:
                                              decode_pointcloud2, to_unit)
 
         wanted = [self.left, self.right] + ([self.scan] if self.scan else [])
-        found = _read_at(self.path, wanted)
+        if self.opened is not None:
+            found = self.opened.read(wanted)
+        else:
+            with OpenBag(self.path) as bag:
+                found = bag.read(wanted)
         out = []
         for topic, time in wanted:
             msgtype, msg = found[(topic, time)]
@@ -116,20 +127,57 @@ class BagFrame:
         return BagImages(left, right, out[2] if self.scan else None, bits)
 
 
-def _read_at(path: Path, wanted: list[tuple[str, int]]) -> dict:
-    """(topic, bag time) -> (msgtype, deserialised message) of the ``wanted`` messages."""
-    AnyReader = _rosbags()
-    out = {}
-    with AnyReader([path]) as reader:
-        for topic, time in wanted:
-            connections = [c for c in reader.connections if c.topic == topic]
-            for connection, stamp, raw in reader.messages(connections, start=time, stop=time + 1):
-                out[(topic, stamp)] = (connection.msgtype,
-                                       reader.deserialize(raw, connection.msgtype))
-    missing = [w for w in wanted if w not in out]
-    if missing:
-        raise InputError(f"bag: {str(path)!r}: messages {missing} (topic, time ns) are gone")
-    return out
+class OpenBag:
+    """The bag at ``path``, opened once (on first use) and kept open for the messages its
+    frames read, from any thread (one read at a time: a lock guards the reader, which holds
+    one file handle or database connection); a context manager, or :meth:`close`."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self._reader = None
+        self.lock = threading.Lock()
+        """Held while the reader is used (:meth:`read`, :meth:`close`, a caller of
+        :meth:`reader`)."""
+
+    def reader(self):
+        """The open ``rosbags.highlevel.AnyReader`` (opened here the first time); use it
+        holding :attr:`lock`."""
+        if self._reader is None:
+            reader = _rosbags()([self.path])
+            reader.open()
+            self._reader = reader
+        return self._reader
+
+    def read(self, wanted: list[tuple[str, int]]) -> dict:
+        """(topic, bag time ns) -> (msgtype, deserialised message) of the ``wanted``
+        messages; an InputError naming those that are not in the bag."""
+        out = {}
+        with self.lock:
+            reader = self.reader()
+            for topic, time in wanted:
+                connections = [c for c in reader.connections if c.topic == topic]
+                for connection, stamp, raw in reader.messages(connections, start=time,
+                                                              stop=time + 1):
+                    out[(topic, stamp)] = (connection.msgtype,
+                                           reader.deserialize(raw, connection.msgtype))
+        missing = [w for w in wanted if w not in out]
+        if missing:
+            raise InputError(f"bag: {str(self.path)!r}: messages {missing} (topic, time ns) "
+                             "are gone")
+        return out
+
+    def close(self) -> None:
+        """Close the reader (a later read opens it again)."""
+        with self.lock:
+            if self._reader is not None:
+                self._reader.close()
+                self._reader = None
+
+    def __enter__(self) -> "OpenBag":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _stamp(raw: bytes | memoryview, ros2: bool, bag_time: int) -> int:
@@ -163,8 +211,8 @@ def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None
     """The frames of the bag at ``path`` (a ROS 1 ``.bag`` file or a ROS 2 bag folder, sqlite3
     or mcap) on the topics ``left``, ``right`` (Image or CompressedImage) and ``lidar``
     (PointCloud2; None: no Lidar), and what was dropped (see the module). ``pair_tolerance``
-    and ``scan_tolerance`` are in s (compared as integer ns)."""
-    AnyReader = _rosbags()
+    and ``scan_tolerance`` are in s (compared as integer ns). The frames read from the bag
+    opened here, left open (:attr:`BagFrame.opened`: close it when done)."""
     pair_ns = _nanoseconds(pair_tolerance, "pair_tolerance")
     scan_ns = _nanoseconds(scan_tolerance, "scan_tolerance")
     path = Path(path)
@@ -173,8 +221,10 @@ def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None
                          f"{str(path)!r} (not found)")
     topics = {"left": left, "right": right, **({"lidar": lidar} if lidar else {})}
     times: dict[str, list[tuple[int, int]]] = {role: [] for role in topics}  # (stamp, bag) ns
+    opened = OpenBag(path)
     try:
-        with AnyReader([path]) as reader:
+        with opened.lock:
+            reader = opened.reader()
             available = {c.topic: c.msgtype for c in reader.connections}
             for role, topic in topics.items():
                 kinds = CLOUD_TYPES if role == "lidar" else IMAGE_TYPES
@@ -190,8 +240,10 @@ def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None
                 times[role_of[connection.topic]].append((_stamp(raw, reader.is2, bag_time),
                                                          bag_time))
     except InputError:
+        opened.close()
         raise
     except Exception as error:  # rosbags' own errors for a damaged or foreign file
+        opened.close()
         raise InputError(f"bag: cannot read {str(path)!r} as a ROS bag ({type(error).__name__}: "
                          f"{error})") from None
     report = Pairing(len(times["left"]), len(times["right"]), len(times.get("lidar", [])))
@@ -210,7 +262,7 @@ def bag_frames(path: str | os.PathLike, left: str, right: str, lidar: str | None
         index = int(gaps.argmin())
         used[index] = True
         frame = BagFrame(str(stamp), path, (left, bag_time), (right, rights[index][1]),
-                         stamps={"left": stamp, "right": rights[index][0]})
+                         stamps={"left": stamp, "right": rights[index][0]}, opened=opened)
         if lidar:
             gaps = np.abs(scan_stamps - stamp)
             if not gaps.size or gaps.min() > scan_ns:
