@@ -60,6 +60,8 @@ MM_PNG_MAX = 65535 / MM_SCALE
 # -- helpers ------------------------------------------------------------------------------
 def _existing(path: PathLike) -> Path:
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{str(path)!r} is a folder, expected a file")
     if not path.is_file():
         raise FileNotFoundError(f"file {str(path)!r} does not exist")
     return path
@@ -403,10 +405,79 @@ def write_pfm(path: PathLike, array: object, scale: float = 1.0) -> None:
 
 
 # -- point clouds ------------------------------------------------------------------------------
+#: The most a Lidar's point may be away, m (no Lidar reaches 1 km), and the least a non-zero
+#: coordinate may be (1e-10 m: what the low half of a float64 read as a float32 gives).
+LIDAR_RANGE = 1000.0
+LEAST_COORDINATE = 1e-10
+#: The share of a scan's points that may fail a test of :func:`_implausible` (stray returns).
+STRAY_SHARE = 0.01
+#: Another layout reads a scan whose reflectance is negative when its consecutive points are
+#: at most this share as far apart (a Lidar writes its points in scan order, neighbours one
+#: after the other; read in the wrong layout, x, y and z change places from row to row).
+ORDER_GAIN = 0.5
+NEGATIVE_REFLECTANCE = "with a negative reflectance"
+
+#: Layouts a ``.bin`` scan is written in by mistake: name -> (dtype, values a point).
+BIN_LAYOUTS = {"float64 rows of 4": ("<f8", 4), "float32 rows of 3": ("<f4", 3),
+               "float64 rows of 3": ("<f8", 3)}
+
+
+def _implausible(points: np.ndarray) -> str | None:
+    """What makes ``points`` (N, 3|4) no Lidar scan ("37% of the points NaN or inf"), or None
+    when each test fails for at most :data:`STRAY_SHARE` of them: finite, within
+    :data:`LIDAR_RANGE`, no coordinate a tiny non-zero, and a reflectance >= 0 (KITTI's is in
+    [0, 1], other Lidars' intensities in 0-255 or more: never negative)."""
+    values = points.astype(np.float64)
+    xyz = values[:, :3]
+    with np.errstate(invalid="ignore", over="ignore"):
+        tests = {"NaN or inf": ~np.isfinite(values).all(axis=1),
+                 f"beyond {LIDAR_RANGE:g} m": (np.abs(xyz) > LIDAR_RANGE).any(axis=1),
+                 f"with a coordinate of 0 to {LEAST_COORDINATE:g} m": (
+                     (xyz != 0) & (np.abs(xyz) < LEAST_COORDINATE)).any(axis=1)}
+        if values.shape[1] == 4:
+            tests[NEGATIVE_REFLECTANCE] = values[:, 3] < 0
+    for what, failed in tests.items():
+        if failed.mean() > STRAY_SHARE:
+            return f"{failed.mean():.0%} of the points {what}"
+    return None
+
+
+def _step(points: np.ndarray) -> float:
+    """The median distance between consecutive points of ``points`` (N, 3|4), m."""
+    return float(np.median(np.abs(np.diff(points[:, :3].astype(np.float64), axis=0)).sum(1)))
+
+
+def _refuse_implausible_scan(path: Path, points: np.ndarray) -> None:
+    """An InputError when the float32 rows of 4 of the ``.bin`` at ``path`` are no Lidar scan,
+    naming the layouts of :data:`BIN_LAYOUTS` that read it as one (:func:`_implausible`). A
+    negative reflectance alone is let through unless another layout reads the points in scan
+    order (:data:`ORDER_GAIN`): an unordered or made-up scan can have one."""
+    wrong = _implausible(points)
+    if wrong is None:
+        return
+    raw, fits = points.tobytes(), []
+    for name, (dtype, width) in BIN_LAYOUTS.items():
+        if len(raw) % (np.dtype(dtype).itemsize * width):
+            continue
+        other = np.frombuffer(raw, dtype=dtype).reshape(-1, width)
+        if _implausible(other) is None and (not wrong.endswith(NEGATIVE_REFLECTANCE)
+                                            or _step(other) <= ORDER_GAIN * _step(points)):
+            fits.append(name)
+    if wrong.endswith(NEGATIVE_REFLECTANCE) and not fits:
+        return
+    guess = (f"it reads as a scan in {' or '.join(fits)}: convert it to float32 rows of 4 "
+             "(or save an N x 3 array as .npy)" if fits else
+             "it is probably no Lidar scan")
+    raise InputError(f"{str(path)!r}: expected KITTI Velodyne float32 rows of 4 (x, y, z m, "
+                     f"reflectance), got {wrong} read that way; {guess}")
+
+
 def read_points(path: PathLike) -> np.ndarray:
     """A point cloud as float32 ``(N, 4)`` (x, y, z metres, reflectance) or ``(N, 3)``.
 
-    ``.bin``: KITTI Velodyne format, float32 rows of 4. ``.npy``: an N x 3 or N x 4 array.
+    ``.bin``: KITTI Velodyne format, float32 rows of 4; a file that reads as no scan that way
+    (:func:`_implausible`) is refused, naming the layout it reads as. ``.txt``: rows of 3 or 4
+    numbers (KITTI raw's text scans). ``.npy``: an N x 3 or N x 4 array.
     ``.pcd``, ``.ply``, ``.las``, ``.laz``: :mod:`lsn.lidar_files` (optional extras).
     """
     path = _existing(path)
@@ -416,6 +487,12 @@ def read_points(path: PathLike) -> np.ndarray:
         return read_scan(path)
     if path.suffix.lower() == ".npy":
         points = np.load(path, allow_pickle=False)
+    elif path.suffix.lower() == ".txt":  # KITTI raw's velodyne_points as text: x y z r rows
+        try:
+            points = np.loadtxt(path, dtype=np.float32, ndmin=2)
+        except ValueError as error:
+            raise InputError(f"{str(path)!r}: expected text rows of 3 or 4 numbers (x, y, z "
+                             f"m[, reflectance]), got {' '.join(str(error).split())}") from None
     else:
         size = path.stat().st_size
         if size % VELODYNE_POINT_BYTES:
@@ -427,6 +504,7 @@ def read_points(path: PathLike) -> np.ndarray:
                 "interrupted copy or download); copy it again"
                 + ("" if size % 12 else " (or it holds rows of 3, x, y, z: write those as .npy)"))
         points = np.fromfile(path, dtype="<f4").reshape(-1, 4)
+        _refuse_implausible_scan(path, points)
     if points.ndim != 2 or points.shape[1] not in (3, 4):
         raise InputError(f"{str(path)!r}: expected points of shape (N, 3) or (N, 4), got "
                          f"{tuple(points.shape)}")

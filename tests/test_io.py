@@ -178,3 +178,38 @@ def test_confidence_png_round_trip_and_errors(tmp_path):
     write_image(tmp_path / "rgb.png", np.zeros((2, 2, 3), np.uint8))
     with pytest.raises(ValueError, match="expected a 16-bit single-channel confidence PNG"):
         read_confidence_png(tmp_path / "rgb.png")
+
+
+def test_points_as_text_rows_are_parsed(tmp_path):
+    """Issue 43, item 9: a .txt scan (KITTI raw's text export) was read as binary."""
+    points = np.array([[1.5, -2.0, 0.25, 0.5], [10.0, 3.0, -1.0, 0.0]], np.float32)
+    np.savetxt(tmp_path / "scan.txt", points)
+    np.testing.assert_array_equal(read_points(tmp_path / "scan.txt"), points)
+    (tmp_path / "bad.txt").write_text("1 2 three\n")
+    with pytest.raises(ValueError, match=r"bad.txt': expected text rows of 3 or 4 numbers"):
+        read_points(tmp_path / "bad.txt")
+
+
+@needs_shared_data("kitti_object")
+def test_a_scan_in_another_layout_is_refused_naming_it(tmp_path):
+    """Issue 43, item 9: float64 rows, or x, y, z float32 rows whose byte count divides by 16,
+    were read as float32 rows of 4 of garbage; a real scan, and one with 0-255 intensities,
+    are read as they are."""
+    points = read_points(DATA / "kitti_object" / "training" / "velodyne" / "000000.bin")
+    intensities = points * np.float32([1, 1, 1, 255])
+    intensities.tofile(tmp_path / "intensities.bin")
+    np.testing.assert_array_equal(read_points(tmp_path / "intensities.bin"), intensities)
+    points.astype(np.float64).tofile(tmp_path / "float64.bin")
+    with pytest.raises(ValueError, match=r"41% of the points beyond 1000 m read that way; it "
+                                         r"reads as a scan in float64 rows of 4"):
+        read_points(tmp_path / "float64.bin")
+    points[: len(points) // 4 * 4, :3].tofile(tmp_path / "xyz.bin")
+    with pytest.raises(ValueError, match=r"56% of the points with a negative reflectance read "
+                                         r"that way; it reads as a scan in float32 rows of 3"):
+        read_points(tmp_path / "xyz.bin")
+    nans = points.copy()
+    nans[::3, :3] = np.nan
+    nans.tofile(tmp_path / "nans.bin")
+    with pytest.raises(ValueError, match=r"33% of the points NaN or inf read that way; it is "
+                                         r"probably no Lidar scan"):
+        read_points(tmp_path / "nans.bin")

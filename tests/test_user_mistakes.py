@@ -16,15 +16,79 @@ LEFT, RIGHT, TRUTH = shifted_pair(3, 32, 64)
 
 
 def _cli(capsys, tmp_path, *argv):
-    """``lsn infer`` on a small pair written to ``tmp_path`` with ``argv``; (code, stderr)."""
+    """``lsn infer`` on a small pair written to ``tmp_path`` with ``argv``; (code, stderr).
+    An argument may be a function of ``tmp_path`` that writes a file and gives its path (see
+    :func:`_file`); a first argument :class:`Pair` replaces the pair (files in ``tmp_path``)."""
     from lsn.io import write_image
 
     paths = [tmp_path / "left.png", tmp_path / "right.png"]
     for path, image in zip(paths, (LEFT, RIGHT)):
         write_image(path, image)
+    if argv and isinstance(argv[0], Pair):
+        paths = [arg(tmp_path) if callable(arg) else tmp_path / arg for arg in argv[0]]
+        argv = argv[1:]
+    argv = [arg(tmp_path) if callable(arg) else arg for arg in argv]
     capsys.readouterr()
     code = main(["infer", *map(str, paths), "--out", str(tmp_path / "out"), *map(str, argv)])
     return code, capsys.readouterr().err
+
+
+class Pair(tuple):
+    """The two images ``_cli`` gives ``lsn infer`` instead of its pair: names of files in
+    ``tmp_path`` (it writes left.png and right.png) or :func:`_file`'s."""
+
+
+def _file(name, write):
+    """An argument of ``_cli``: ``write(path)`` run on ``tmp_path / name``, which it gives."""
+    def made(tmp_path):
+        path = tmp_path / name
+        write(path)
+        return path
+    return made
+
+
+def _text(name, text):
+    return _file(name, lambda path: path.write_text(text))
+
+
+def _calibration(cx=32.0, cy=16.0):
+    """A rig for the 32 x 64 pair: f 50 px, B 0.2 m, principal point (cx, cy) px, its Lidar in
+    the camera's frame."""
+    from lsn.data import Calibration
+
+    return Calibration(P_left=[[50.0, 0, cx, 0], [0, 50.0, cy, 0], [0, 0, 1, 0]],
+                       P_right=[[50.0, 0, cx, -10.0], [0, 50.0, cy, 0], [0, 0, 1, 0]])
+
+
+def _calib_file(name, **centre):
+    from lsn.data.calibration import write_calibration
+
+    return _file(name, lambda path: write_calibration(path, _calibration(**centre)))
+
+
+#: points 10 m ahead, spread over the 32 x 64 images of _calibration
+SCAN = np.array([[x, y, 10.0, 0.5] for x in np.linspace(-5, 5, 11) for y in np.linspace(-2, 2, 5)],
+                np.float32)
+
+
+def _scan(name, layout="<f4", columns=4, points=SCAN):
+    return _file(name, lambda path: np.ascontiguousarray(points[:, :columns], layout).tofile(path))
+
+
+def _ros_info(missing):
+    """A ROS CameraInfo YAML of the 32 x 64 rig without the field ``missing``."""
+    fields = {"image_width": "64", "image_height": "32",
+              "camera_matrix": "{rows: 3, cols: 3, data: [50, 0, 32, 0, 50, 16, 0, 0, 1]}",
+              "distortion_coefficients": "{rows: 1, cols: 5, data: [0, 0, 0, 0, 0]}",
+              "rectification_matrix": "{rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}",
+              "projection_matrix": "{rows: 3, cols: 4, data: [50, 0, 32, -10, 0, 50, 16, 0, 0, 0, "
+                                   "1, 0]}"}
+    return _text("camera.yaml", "".join(f"{k}: {v}\n" for k, v in fields.items() if k != missing))
+
+
+KALIBR_WITHOUT_INTRINSICS = _text("camchain.yaml", "cam0:\n  camera_model: pinhole\n"
+                                  "  resolution: [64, 32]\ncam1:\n  camera_model: pinhole\n"
+                                  "  resolution: [64, 32]\n")
 
 
 # mistake -> (the CLI's arguments to lsn infer, fragments of its one line on stderr)
@@ -33,6 +97,35 @@ CLI_MISTAKES = {
                                                                  "cannot use it"]),
     "the meta device": (["--device", "meta"], ["--device", "'meta'", "holds data"]),
     "a device name torch does not know": (["--device", "gpu9"], ["--device", "'gpu9'"]),
+    "a ROS CameraInfo without rectification_matrix": (
+        ["--rig", _ros_info("rectification_matrix"), "--rig-right", _ros_info(
+            "rectification_matrix")], ["rig: '", "camera.yaml' lacks rectification_matrix",
+                                       "expected a ROS CameraInfo"]),
+    "a ROS CameraInfo without image_width": (
+        ["--rig", _ros_info("image_width"), "--rig-right", _ros_info("image_width")],
+        ["camera.yaml' lacks image_width"]),
+    "a Kalibr camchain without intrinsics": (
+        ["--rig", KALIBR_WITHOUT_INTRINSICS], ["camchain.yaml' cam0 lacks intrinsics",
+                                               "expected a Kalibr camchain camera"]),
+    "a calibration of images twice the size": (
+        ["--lidar", _scan("scan.bin"), "--calib", _calib_file("calib.txt", cx=61.0, cy=31.0)],
+        ["calibration: made for images of about 62 x 122 (H x W)", "(61.0, 31.0) px",
+         "got images of 32 x 64 (H x W)"]),
+    "a principal point outside the image": (
+        ["--lidar", _scan("scan.bin"), "--calib", _calib_file("calib.txt", cx=-3.0)],
+        ["calibration: made for other images", "(-3.0, 16.0) px is outside these",
+         "got images of 32 x 64 (H x W)"]),
+    "a scan saved as float64": (
+        ["--lidar", _scan("scan.bin", "<f8"), "--calib", _calib_file("calib.txt")],
+        ["scan.bin': expected KITTI Velodyne float32 rows of 4", "float64 rows of 4"]),
+    "a scan saved as x, y, z float32 rows": (
+        ["--lidar", _scan("scan.bin", columns=3, points=SCAN[:52]), "--calib",
+         _calib_file("calib.txt")], ["with a negative reflectance", "float32 rows of 3"]),
+    "--color-max 0": (["--color-max", 0], ["--color-max: expected a positive finite disparity "
+                                           "(px), got 0.0"]),
+    "a folder as the left image": (
+        [Pair([_file("shots", lambda path: path.mkdir()), "right.png"])],
+        ["LEFT", "shots' is a folder, expected a file"]),
 }
 
 
@@ -74,6 +167,24 @@ API_MISTAKES = {
         lambda: lsn.check_calibration(LEFT, RIGHT, np.zeros((10, 3), np.float32), 42),
         TypeError, ["calibration: expected an lsn.data.Calibration or a calibration file",
                     "got int"]),
+    "lsn.fuse with a calibration of images twice the size": (
+        lambda: lsn.fuse(LEFT, RIGHT, SCAN, calibration=_calibration(cx=61.0, cy=31.0),
+                         progress=False), ValueError,
+        ["calibration: made for images of about 62 x 122 (H x W)", "got images of 32 x 64"]),
+    "lsn.check_calibration with a point at inf": (
+        lambda: lsn.check_calibration(LEFT, RIGHT, np.vstack([SCAN, [np.inf, 0, 10, 0.5]]),
+                                      _calibration()), ValueError,
+        ["points: expected finite coordinates, got 1 points with nan or inf"]),
+    "lsn.check_calibration with the same image as left and right": (
+        lambda: lsn.check_calibration(LEFT, LEFT, SCAN, _calibration()), ValueError,
+        ["right: expected the right camera's image, got the same pixels as left"]),
+    "lsn.check_calibration with 55 points in view": (
+        lambda: lsn.check_calibration(LEFT, RIGHT, SCAN, _calibration()), ValueError,
+        ["points: expected at least 5000 of the scan's points in the left image for a "
+         "verdict, got 55 (of 55)"]),
+    "lsn.check_calibration with a calibration of images twice the size": (
+        lambda: lsn.check_calibration(LEFT, RIGHT, SCAN, _calibration(cx=61.0, cy=31.0)),
+        ValueError, ["calibration: made for images of about 62 x 122 (H x W)"]),
 }
 
 
@@ -101,3 +212,84 @@ def test_check_calibration_takes_a_calibration_file_as_lsn_fuse_does(tmp_path):
     by_path = lsn.check_calibration(left, right, points, path)
     by_object = lsn.check_calibration(left, right, points, read_calibration(path))
     assert by_path.verdict == by_object.verdict and by_path.score == by_object.score
+
+
+# warning -> (lsn infer's arguments, the one line it prints for it); the run goes on
+CLI_WARNINGS = {
+    "a Lidar beyond --max-disparity": (
+        ["--lidar", _file("lidar.png", lambda path: __import__("lsn.io").io.write_disparity_png(
+            path, np.pad(np.full((4, 4), 40.0, np.float32), ((10, 18), (40, 20))))),
+         "--max-disparity", 16],
+        "max_disparity: the input needs disparities up to"),
+    "a scan none of whose points is in view": (
+        ["--lidar", _scan("behind.bin", points=SCAN * [1, 1, -1, 1]), "--calib",
+         _calib_file("calib.txt"), "--max-disparity", 16],
+        "lidar_left: none of the 55 points projects into the 32 x 64 (H x W) images"),
+}
+
+
+@pytest.mark.parametrize("warning", list(CLI_WARNINGS))
+def test_a_cli_warning_is_one_line_of_lsns(warning, capsys, tmp_path):
+    """Printed as lsn's other warnings (issue 43, item 14): no Python warning with its
+    category and source line."""
+    argv, line = CLI_WARNINGS[warning]
+    code, err = _cli(capsys, tmp_path, "--classical", "none", *argv)
+    assert code == 0, err
+    assert f"lsn infer: warning: {line}" in err, err
+    assert "Warning:" not in err and "warn" not in err.replace("lsn infer: warning:", ""), err
+
+
+def _kitti_frame(halved=False):
+    """KITTI object frame 000000: (left, right, scan, calibration file), the images halved
+    (621 px wide) where asked."""
+    import cv2
+
+    from lsn.io import read_image, read_points, to_uint8
+    from shared_data import require_shared_data
+
+    root = require_shared_data("kitti_object") / "kitti_object" / "training"
+    images = [to_uint8(read_image(root / s / "000000.png"), s) for s in ("image_2", "image_3")]
+    if halved:
+        images = [cv2.resize(x, (x.shape[1] // 2, x.shape[0] // 2), interpolation=cv2.INTER_AREA)
+                  for x in images]
+    return (*images, read_points(root / "velodyne" / "000000.bin"),
+            root / "calib" / "000000.txt")
+
+
+@pytest.mark.parametrize("door", ["fuse", "check_calibration"])
+def test_halved_kitti_images_with_the_full_calibration_are_refused(door):
+    """Issue 43, item 8: depths twice too far before, without a word on the calibration."""
+    left, right, points, calib = _kitti_frame(halved=True)
+    call = {"fuse": lambda: lsn.fuse(left, right, points, calibration=calib, progress=False),
+            "check_calibration": lambda: lsn.check_calibration(left, right, points, calib)}
+    with pytest.raises(ValueError) as caught:
+        call[door]()
+    message = str(caught.value)
+    assert "calibration: made for images of about 346 x 1219 (H x W)" in message, message
+    assert "got images of 187 x 621 (H x W)" in message, message
+
+
+def test_check_calibration_warns_of_a_swapped_pair_as_lsn_fuse_does():
+    """Issue 43, item 6: the verdict "off" and a made-up correction came without a word."""
+    from lsn.errors import InputWarning
+    from lsn.pipeline.pair_check import swapped_pair_message
+    from lsn.pipeline.inputs import as_image
+
+    left, right, points, calib = _kitti_frame()
+    with pytest.warns(InputWarning) as caught:
+        lsn.check_calibration(right, left, points, calib)
+    said = swapped_pair_message(as_image(right), as_image(left))
+    assert said is not None and said in [str(w.message) for w in caught]
+
+
+def test_the_eval_examples_name_arguments_their_datasets_take(tmp_path):
+    """Issue 43, item 14: ``--arg split=trainingQ`` for middlebury failed as its --help shows it."""
+    import shlex
+
+    from lsn.cli import _parser
+    from lsn.commands.eval import EXAMPLE, parse_dataset_args
+
+    for line in EXAMPLE.splitlines():
+        args = _parser().parse_args(shlex.split(line, comments=True)[1:])
+        parse_dataset_args(args.dataset, None if args.root is None else str(tmp_path),
+                           args.arg)

@@ -40,7 +40,10 @@ import numpy as np
 from lsn.alignment.edges import edge_map, edge_score, scan_discontinuities
 from lsn.alignment.stereo_agreement import agreement, disagreement, stereo_disparity
 from lsn.data.calibration import Calibration, as_calibration
-from lsn.errors import InputError
+from lsn.errors import InputError, warn_input
+from lsn.pipeline.inputs import (as_image, as_points as checked_points,
+                                 check_calibration_size, refuse_same_view)
+from lsn.pipeline.pair_check import swapped_pair_message
 
 ROTATION_TOLERANCE = 0.3
 """deg: a best correction of at most this rotation (and the translation tolerance) is "ok".
@@ -88,6 +91,14 @@ stops about its tolerance short of a bound)."""
 
 MIN_DEPTH = 1.0
 """m: points nearer the camera than this are left out (the rig itself, its mounting)."""
+
+MIN_POINTS = 5000
+"""The fewest of the scan's points in the left image one frame's verdict is given on. Measured
+on KITTI object frames 0 and 1 (17,816 and 19,264 points in view) with random subsets, 4 each:
+with about 5,000 points KITTI's calibration is "ok" 7 times in 8 and 1 deg of yaw added is
+"off" 8 in 8 (found as 0.97-1.18 deg); with 3,000 or 2,000 KITTI's own is "off" 5 or 2 in 8,
+with 1,000 2 in 2, and with 300 or fewer the yaw found is wrong. With fewer points, check a
+recording, whose frames add up (:mod:`lsn.alignment.recording`)."""
 
 AXES = ("x (right)", "y (down)", "z (forward)")
 """The axes of ``dT``: of the camera frame ``T_velo_to_cam`` maps into."""
@@ -261,6 +272,7 @@ class Frame:
         self.calibration = calibration
         self.height, self.width = (pair.height, pair.width) if isinstance(pair, Pair) else (
             pair[0].shape[:2])
+        check_calibration_size(calibration, (self.height, self.width))
         rect = np.eye(4)
         rect[:3, :3] = calibration.R_rect
         camera = np.column_stack([points[:, :3], np.ones(len(points))]) @ (
@@ -372,15 +384,21 @@ def as_pair(left: Any, right: Any) -> tuple[np.ndarray, np.ndarray]:
     if left.shape != right.shape or left.ndim not in (2, 3):
         raise InputError(f"right: expected the left image's shape {left.shape}, got "
                          f"{right.shape}")
+    refuse_same_view(left, right)
+    swapped = swapped_pair_message(as_image(left, "left"), as_image(right, "right"))
+    if swapped is not None:
+        warn_input(swapped)
     return left, right
 
 
 def as_points(points: Any, name: str = "points") -> np.ndarray:
-    """A scan as (N, 3|4) float64 (InputError naming ``name`` otherwise)."""
+    """A scan as (N, 3|4) float64 (InputError naming ``name`` otherwise; points with NaN or
+    inf are refused as :func:`lsn.fuse`, hence ``lsn infer``, refuses them)."""
     points = np.asarray(points, np.float64)
     if points.ndim != 2 or points.shape[1] not in (3, 4) or len(points) == 0:
         raise InputError(f"{name}: expected a non-empty (N, 3) or (N, 4) scan, m, got shape "
                          f"{points.shape}")
+    checked_points(points, name)
     return points
 
 
@@ -402,6 +420,11 @@ def check_calibration(left: Any, right: Any, points: Any, calibration: Calibrati
     points = as_points(points)
     stages = check_stages(search)
     frame = Frame(points, calibration, stages[-1], (left, right))
+    if frame.in_image < MIN_POINTS:
+        raise InputError(f"points: expected at least {MIN_POINTS} of the scan's points in the "
+                         f"left image for a verdict, got {frame.in_image} (of {len(points)}) "
+                         "with this calibration; fewer cannot tell a right calibration from "
+                         "a wrong one: check a recording, whose frames add up")
     found = search_correction(frame.score, stages)
     rotation, translation = found.params[:3], found.params[3:]
     residual = frame.disagreement(found.params)

@@ -27,7 +27,6 @@ Example:
 from __future__ import annotations
 
 import math
-import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Iterator
@@ -35,7 +34,7 @@ from typing import Any, Iterator
 import numpy as np
 import torch
 
-from lsn.errors import InputError
+from lsn.errors import InputError, InputWarning, warn_input
 
 QUANTILE = 0.995
 """Robust maximum of a Lidar scan: this quantile of its disparities."""
@@ -57,7 +56,7 @@ CLASSICAL_LIMIT = 384
 """The widest classical search, px."""
 
 
-class RangeWarning(UserWarning):
+class RangeWarning(InputWarning):
     """The input needs disparities beyond the range it is run with."""
 
 
@@ -159,9 +158,9 @@ def choose_range(model_max_disparity: int, size: tuple[int, int], *, lidar: Any 
         source = measured
     covered = needed <= chosen
     if not covered:
-        warnings.warn(f"max_disparity: the input needs disparities up to {needed:.0f} px "
-                      f"(its {measured} range), but runs with {chosen} px: larger "
-                      "disparities come out too small", RangeWarning, stacklevel=2)
+        warn_input(f"max_disparity: the input needs disparities up to {needed:.0f} px (its "
+                   f"{measured} range), but runs with {chosen} px: larger disparities come out "
+                   "too small", RangeWarning)
     return DisparityRange(max_disparity=int(chosen), needed=float(needed), source=source,
                           covered=covered)
 

@@ -181,14 +181,55 @@ def lidar_maps_from_points(points: Any, calibration: Any, size: tuple[int, int],
 
     cloud = as_points(points, name)
     calibration = as_calibration(calibration)
+    check_calibration_size(calibration, size)
     maps = lidar_disparity_maps(cloud, calibration, *size)
     if not any(bool((m > 0).any()) for m in maps):
-        import warnings
-
-        warnings.warn(f"{name}: none of the {cloud.shape[0]} points projects into the "
-                      f"{size[0]} x {size[1]} images (is the calibration the camera's?)",
-                      stacklevel=3)
+        warn_input(f"{name}: none of the {cloud.shape[0]} points projects into the "
+                   f"{size_text(*size)} images (is the calibration the camera's?)")
     return maps[0][None].float(), maps[1][None].float()
+
+
+CENTRE_TOLERANCE = 0.25
+"""The farthest a calibration's principal point may be from the image's centre, a share of
+the image's width (height): real rectified cameras have it near the centre (KITTI: cx 609.6
+in 1242 px, 0.49 W; cy 172.9 in 375 px, 0.46 H), where a calibration of images twice the
+size puts it at the far edge (cx 609.6 in 621 px, 0.98 W)."""
+
+
+def check_calibration_size(calibration: Any, size: tuple[int, int]) -> None:
+    """An InputError naming ``calibration`` when it was made for images of another size than
+    ``size = (H, W)``: the size its file states (``image_size``), or else a principal point
+    outside the image, or outside its middle (:data:`CENTRE_TOLERANCE`: then the size it
+    suits is named)."""
+    height, width = size
+    stated = calibration.image_size
+    cx, cy = float(calibration.P_left[0, 2]), float(calibration.P_left[1, 2])
+    if stated is not None:
+        if tuple(stated) == (height, width):
+            return
+        expected = f"images of {size_text(*stated)}, the size it states"
+    elif not (0 <= cx < width and 0 <= cy < height):
+        expected = f"other images (its principal point ({cx:.1f}, {cy:.1f}) px is outside these)"
+    elif abs(cx / width - 0.5) > CENTRE_TOLERANCE or abs(cy / height - 0.5) > CENTRE_TOLERANCE:
+        expected = (f"images of about {size_text(round(2 * cy), round(2 * cx))} (its principal "
+                    f"point ({cx:.1f}, {cy:.1f}) px is at their centre)")
+    else:
+        return
+    raise InputError(f"calibration: made for {expected}, got images of {size_text(*size)}; "
+                     "resized images need the calibration scaled with them (or give the "
+                     "full-size images: lsn.fuse's scale= and lsn infer's --scale resize both)")
+
+
+def refuse_same_view(left: Any, right: Any) -> None:
+    """An InputError naming ``right`` when the pair's two images hold the same pixels (the
+    same file given twice): no rig sees a textured scene pixel for pixel alike from two
+    places. A featureless pair (one grey level) is let through: it matches at any
+    disparity, and tells nothing of a mistake."""
+    same = torch.equal(left, right) if isinstance(left, Tensor) else np.array_equal(left, right)
+    if same and bool(left.max() > left.min()):
+        raise InputError("right: expected the right camera's image, got the same pixels as "
+                         "left (the same image given twice?): stereo needs the two views of "
+                         "a rig")
 
 
 #: The images :func:`prepare_pair` returned (id -> weak reference): given to it again (as

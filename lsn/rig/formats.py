@@ -114,11 +114,28 @@ def _opencv(path: Path) -> dict[str, Any] | None:
         storage.release()
 
 
+def _key(mapping: Any, key: str, where: str, expected: str) -> Any:
+    """``mapping[key]``; a mapping without it is refused naming the key, ``where`` it was
+    looked for (``rig: 'left.yaml'``) and ``expected`` (the format's fields)."""
+    if not isinstance(mapping, dict) or key not in mapping:
+        raise InputError(f"{where} lacks {key}; expected {expected}")
+    return mapping[key]
+
+
+#: A ROS CameraInfo's and a Kalibr camchain's fields, for messages.
+ROS_FIELDS = ("a ROS CameraInfo (image_width, image_height, camera_matrix, "
+              "distortion_coefficients, rectification_matrix, projection_matrix)")
+KALIBR_FIELDS = "a Kalibr camchain camera (intrinsics [fu, fv, pu, pv], resolution [W, H])"
+
+
+def _data_of(value: Any) -> Any:
+    """The numbers of a ROS-style ``{rows, cols, data}`` (or ``value`` itself, a list)."""
+    return value.get("data") if isinstance(value, dict) else value
+
+
 def _matrix_of(value: Any, rows: int, cols: int, name: str) -> np.ndarray:
     """A ROS-style ``{rows, cols, data}`` or a nested list as a (rows, cols) array."""
-    if isinstance(value, dict):
-        value = value.get("data")
-    array = np.asarray(value, np.float64)
+    array = np.asarray(_data_of(value), np.float64)
     if array.size != rows * cols:
         raise InputError(f"{name}: expected {rows} x {cols} numbers, got {array.size}")
     return array.reshape(rows, cols)
@@ -263,12 +280,17 @@ def _from_kalibr(found: dict, path: Path, options: dict) -> Rig:
     cams = []
     for name in ("cam0", "cam1"):
         cam = found[name]
+        where = f"rig: {str(path)!r} {name}"
+        if not isinstance(cam, dict):
+            raise InputError(f"{where}: expected {KALIBR_FIELDS}, got {type(cam).__name__}")
         if cam.get("camera_model", "pinhole") != "pinhole":
-            raise InputError(f"rig: {str(path)!r} {name}.camera_model: expected Kalibr's "
+            raise InputError(f"{where}.camera_model: expected Kalibr's "
                              f"pinhole (with radtan or equidistant distortion: OpenCV's "
                              f"models), got {cam.get('camera_model')!r}")
-        fu, fv, pu, pv = (float(v) for v in cam["intrinsics"])
-        w, h = (int(v) for v in cam["resolution"])
+        fu, fv, pu, pv = _matrix_of(_key(cam, "intrinsics", where, KALIBR_FIELDS), 1, 4,
+                                    f"{where}.intrinsics").ravel()
+        w, h = _matrix_of(_key(cam, "resolution", where, KALIBR_FIELDS), 1, 2,
+                          f"{where}.resolution").ravel().astype(int)
         cams.append((np.array([[fu, 0, pu], [0, fv, pv], [0, 0, 1]]),
                      cam.get("distortion_coeffs", [0, 0, 0, 0]), (h, w)))
     if "T_cn_cnm1" not in found["cam1"]:
@@ -290,21 +312,27 @@ def ros_rig(left: dict, right: dict, where: str, where_right: str, **options: An
     (:mod:`lsn.recordings.calibration`). ``where`` and ``where_right`` name the two in errors
     (``rig: 'left.yaml'``, ``--right-info '/right/camera_info'``); ``options``: the
     :class:`Rig`'s."""
-    K1 = _matrix_of(left["camera_matrix"], 3, 3, "camera_matrix")
-    K2 = _matrix_of(right["camera_matrix"], 3, 3, "right camera_matrix")
-    D1, D2 = (np.ravel(np.asarray(info["distortion_coefficients"]["data"], np.float64))
-              for info in (left, right))  # any count: the Rig checks it
-    R1 = _matrix_of(left["rectification_matrix"], 3, 3, "rectification_matrix")
-    R2 = _matrix_of(right["rectification_matrix"], 3, 3, "right rectification_matrix")
-    P1 = _matrix_of(left["projection_matrix"], 3, 4, "projection_matrix")
-    P2 = _matrix_of(right["projection_matrix"], 3, 4, "right projection_matrix")
+    def field(info: dict, key: str, place: str) -> Any:
+        return _key(info, key, place, ROS_FIELDS)
+
+    K1 = _matrix_of(field(left, "camera_matrix", where), 3, 3, "camera_matrix")
+    K2 = _matrix_of(field(right, "camera_matrix", where_right), 3, 3, "right camera_matrix")
+    D1, D2 = (np.ravel(np.asarray(_data_of(field(info, "distortion_coefficients", place)),
+                                  np.float64))
+              for info, place in ((left, where), (right, where_right)))  # the Rig checks them
+    R1 = _matrix_of(field(left, "rectification_matrix", where), 3, 3, "rectification_matrix")
+    R2 = _matrix_of(field(right, "rectification_matrix", where_right), 3, 3,
+                    "right rectification_matrix")
+    P1 = _matrix_of(field(left, "projection_matrix", where), 3, 4, "projection_matrix")
+    P2 = _matrix_of(field(right, "projection_matrix", where_right), 3, 4,
+                    "right projection_matrix")
     baseline = -P2[0, 3] / P2[0, 0]
     if not baseline > 0:
         raise InputError(f"{where_right}: its projection_matrix has P[0, 3] = {P2[0, 3]:.6g}, "
                          f"expected -f B < 0 (is it the right camera's?)")
     R = R2.T @ R1
     T = -R2.T @ np.array([baseline, 0.0, 0.0])
-    size = (int(left["image_height"]), int(left["image_width"]))
+    size = (int(field(left, "image_height", where)), int(field(left, "image_width", where)))
     options.setdefault("rectified_camera", (P1[0, 0], P1[0, 2], P1[1, 2]))
     options.setdefault("rectification", (R1, R2))
     options.setdefault("model", _pair_model(

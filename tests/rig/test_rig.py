@@ -395,3 +395,36 @@ def test_kittis_velo_to_cam_is_composed_to_the_rigs_left_camera(tmp_path, capsys
                  str(tmp_path / "calib_velo_to_cam.txt")])
     err = capsys.readouterr().err
     assert code == 2 and "which maps the Lidar to KITTI's camera 0" in err, err
+
+
+@pytest.mark.parametrize("source, key", [("ros", "rectification_matrix"),
+                                         ("ros", "image_width"), ("ros", "camera_matrix"),
+                                         ("kalibr", "intrinsics"), ("kalibr", "resolution")])
+def test_a_file_without_a_key_it_needs_is_named(tmp_path, capsys, source, key):
+    """Issue 43, item 2: a KeyError before; the key and the file, in one line, through
+    read_rig and through check-calibration's --rig."""
+    require_module("yaml", "rig")
+    rig = synthetic_rig()
+    if source == "ros":
+        left, right = write_ros_pair(tmp_path, rig)
+        text = left.read_text()
+        start = text.index(f"{key}:")
+        end = text.find("\n", start) if key == "image_width" else text.find("\n", text.find(
+            "data:", start))
+        left.write_text(text[:start] + text[end + 1:])
+        args, where = (left, right), f"rig: '{left}' lacks {key}; expected a ROS CameraInfo"
+    else:
+        text = "".join(line for line in kalibr_camchain(rig).splitlines(keepends=True)
+                       if not line.strip().startswith(f"{key}:"))
+        (tmp_path / "camchain.yaml").write_text(text)
+        args = (tmp_path / "camchain.yaml",)
+        where = f"rig: '{args[0]}' cam0 lacks {key}; expected a Kalibr camchain camera"
+    with pytest.raises(ValueError) as caught:
+        read_rig(*args)
+    assert where in str(caught.value)
+    capsys.readouterr()
+    code = main(["check-calibration", "--left", "l.png", "--right", "r.png", "--lidar", "s.bin",
+                 "--rig", str(args[0]), *(["--rig-right", str(args[1])] if len(args) > 1
+                                           else [])])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and where in err, err
