@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_one_line_error, make_folder
+from conftest import TINY, assert_one_line_error, make_folder, tiny_net
 from shared_data import require_module
 
 from lsn.data.calibration import pinhole_calibration, write_calibration
@@ -305,8 +305,6 @@ def test_other_weights_are_refused_at_the_first_frame(run_lsn, model_args, small
                                                       tiny):
     """The same --checkpoint path with other weights in it: refused by the weights' sha256
     before the frame is written."""
-    from conftest import TINY, tiny_net
-
     from lsn.build import model_spec
     from lsn.checkpoint import save_checkpoint
 
