@@ -92,15 +92,21 @@ def test_the_swap_check_is_cheap_on_a_kitti_pair():
     assert min(times) < 0.25  # about 0.015 s on one core; a loose bound for a loaded machine
 
 
-def test_no_false_warning_on_flat_noisy_identical_or_far_pairs():
+def test_no_false_warning_on_flat_noisy_nearly_identical_or_far_pairs():
+    """No swap warning where nothing can tell (a flat pair, noise, a texture 1 px apart, a
+    shift beyond the range); the same textured pixels twice are refused outright (issue 43:
+    the same image given twice)."""
     rng = np.random.default_rng(0)
     flat = np.full((375, 600, 3), 128, np.uint8)
     noise = [rng.normal(128, 2, (375, 600, 3)).clip(0, 255).astype(np.uint8) for _ in range(2)]
     texture = (rng.random((375, 600, 3)) * 255).astype(np.uint8)
     left, right, _ = shifted_pair(130, height=128, width=400)  # beyond the searched range
-    for pair in ((flat, flat), (flat, flat + 3), tuple(noise), (texture, texture),
+    for pair in ((flat, flat), (flat, flat + 3), tuple(noise), (texture, np.roll(texture, 1, 1)),
                  (left, right)):
         _quiet(*pair)
+    with pytest.raises(InputError, match="right: expected the right camera's image, got the "
+                                         "same pixels as left"):
+        prepare_pair(texture, texture.copy())
     left, right, _ = shifted_pair(12, height=128, width=400)
     _quiet(left, right)
     with pytest.warns(InputWarning, match="swapped"):

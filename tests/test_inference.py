@@ -194,7 +194,8 @@ def test_a_grey_view_beside_a_colour_one_is_refused():
     rng = np.random.default_rng(0)
     colour = rng.integers(0, 256, (8, 12, 3), dtype=np.uint8)
     grey = colour[..., 0]
-    for left, right in ((grey, grey), (colour, colour), (np.stack([grey] * 3, -1), grey)):
+    for left, right in ((grey, np.roll(grey, 1, 1)), (colour, np.roll(colour, 1, 1)),
+                        (np.stack([grey] * 3, -1), np.roll(grey, 1, 1))):
         prepare_pair(left, right)  # both grey (a grey image as 3 equal channels too) or colour
     with pytest.raises(ValueError, match=r"^right: expected a grey image like left, got a "
                                          r"colour one \(a pair is matched in one colour space"):

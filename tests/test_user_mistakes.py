@@ -126,6 +126,9 @@ CLI_MISTAKES = {
     "a folder as the left image": (
         [Pair([_file("shots", lambda path: path.mkdir()), "right.png"])],
         ["LEFT", "shots' is a folder, expected a file"]),
+    "the same image as left and right": (
+        [Pair(["left.png", "left.png"])],
+        ["right: expected the right camera's image, got the same pixels as left"]),
 }
 
 
@@ -156,6 +159,9 @@ def test_more_threads_than_cores_are_capped_with_a_warning(capsys, tmp_path):
 
 # mistake -> (a call of the public API, the error's type, fragments of its message)
 API_MISTAKES = {
+    "lsn.fuse with the same image twice": (
+        lambda: lsn.fuse(LEFT, LEFT.copy(), progress=False), ValueError,
+        ["right: expected the right camera's image, got the same pixels as left"]),
     "lsn.predict called like lsn.fuse (the pair first)": (
         lambda: lsn.predict(LEFT, RIGHT, TRUTH), TypeError,
         ["model: expected the network as predict's first argument", "uint8 array",

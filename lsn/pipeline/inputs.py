@@ -312,6 +312,8 @@ def prepare_pair(left: Any, right: Any, lidar_left: Any = None, lidar_right: Any
                              f"got {size_text(*x.shape[-2:])}")
     if lidars[0] is None and lidars[1] is not None:
         raise InputError("lidar_left: expected a map when lidar_right is given, got None")
+    if not rechecked:
+        refuse_same_view(images[0], images[1])
     for name, x in (("lidar_left", lidars[0]), ("lidar_right", lidars[1])):
         if x is not None and float(x.max()) >= size[1]:
             raise InputError(

@@ -50,7 +50,7 @@ class _Frames(torch.utils.data.Dataset):
             lidar = torch.zeros(1, 24, 40)
             if i == 0:
                 lidar[:, ::3, ::4] = 4.0
-            item = {"left": image, "right": image, "lidar_left": lidar,
+            item = {"left": image, "right": image.roll(-4, -1), "lidar_left": lidar,
                     "lidar_right": lidar.clone(), "focal": 700.0, "baseline": 0.5,
                     "name": f"f{i}"}
             if i < 2:
