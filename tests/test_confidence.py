@@ -179,50 +179,46 @@ def test_fuse_details_carry_a_confidence(pair):  # noqa: F811
     network here is a random one, whose confidence lsn.fuse withholds outside
     ``measuring()``, tests/test_confidence_domain.py)."""
     with measuring():
-        _fuse_details_carry_a_confidence(pair)
+        from lsn.merging.evidence import evidence
+        from lsn.merging.merge_model import shipped
 
+        left, right, lidar = pair
+        kw = dict(model=FUSE_TINY, pretrained=False, progress=False, return_details=True)
+        r = lsn.fuse(left, right, lidar, guide_lidar="raw", **kw)
+        assert r.confidence.shape == left.shape[:2] and r.confidence.dtype == np.float32
+        assert (r.confidence >= 0).all() and (r.confidence <= 1).all()
+        assert r.network_confidence.shape == left.shape[:2]
+        model = shipped()
+        features, _ = evidence(r.network, r.classical, left, right, r.network_confidence, lidar)
+        p = model.probabilities(features)
+        # the default merge (the learned one) keeps the rule's choice where its model is unsure:
+        # there the rule's calibration, where it overruled the rule the learned choice's
+        from lsn.merging.confidence_merge import confidence_merge
 
-def _fuse_details_carry_a_confidence(pair):
-    from lsn.merging.evidence import evidence
-    from lsn.merging.merge_model import shipped
+        rule = confidence_merge(r.network, r.classical, left, right,
+                                network_confidence=r.network_confidence).source
+        want = np.where(r.source == rule, model.confidence(p, r.source, "rule"),
+                        model.confidence(p, r.source, "learned"))
+        np.testing.assert_allclose(r.confidence, want, atol=1e-5)
+        assert {"rule", "learned"} <= set(model.calibration)  # the shipped weights carry both
+        ruled = lsn.fuse(left, right, lidar, guide_lidar="raw", merge="confidence", **kw)
+        np.testing.assert_allclose(ruled.confidence, model.confidence(p, ruled.source, "rule"),
+                                   atol=1e-5)
+        # the module's formula, pixel by pixel, without a matcher:
+        # c = (c_net + w_l a_l) / (1 + w_l), a = exp(-|d - m| / 2 px), at the kept Lidar points
+        from lsn.pipeline.confidence import AGREEMENT_SCALE, LIDAR_WEIGHT
 
-    left, right, lidar = pair
-    kw = dict(model=FUSE_TINY, pretrained=False, progress=False, return_details=True)
-    r = lsn.fuse(left, right, lidar, guide_lidar="raw", **kw)
-    assert r.confidence.shape == left.shape[:2] and r.confidence.dtype == np.float32
-    assert (r.confidence >= 0).all() and (r.confidence <= 1).all()
-    assert r.network_confidence.shape == left.shape[:2]
-    model = shipped()
-    features, _ = evidence(r.network, r.classical, left, right, r.network_confidence, lidar)
-    p = model.probabilities(features)
-    # the default merge (the learned one) keeps the rule's choice where its model is unsure:
-    # there the rule's calibration, where it overruled the rule the learned choice's
-    from lsn.merging.confidence_merge import confidence_merge
-
-    rule = confidence_merge(r.network, r.classical, left, right,
-                            network_confidence=r.network_confidence).source
-    want = np.where(r.source == rule, model.confidence(p, r.source, "rule"),
-                    model.confidence(p, r.source, "learned"))
-    np.testing.assert_allclose(r.confidence, want, atol=1e-5)
-    assert {"rule", "learned"} <= set(model.calibration)  # the shipped weights carry both
-    ruled = lsn.fuse(left, right, lidar, guide_lidar="raw", merge="confidence", **kw)
-    np.testing.assert_allclose(ruled.confidence, model.confidence(p, ruled.source, "rule"),
-                               atol=1e-5)
-    # the module's formula, pixel by pixel, without a matcher:
-    # c = (c_net + w_l a_l) / (1 + w_l), a = exp(-|d - m| / 2 px), at the kept Lidar points
-    from lsn.pipeline.confidence import AGREEMENT_SCALE, LIDAR_WEIGHT
-
-    r = lsn.fuse(left, right, lidar, classical=None, **kw)
-    d = r.disparity.astype(np.float64)
-    kept = np.where(r.kept_left, r.lidar_left, 0.0)
-    total = r.network_confidence.astype(np.float64).copy()
-    weights = np.ones_like(total)
-    for y, x in zip(*np.nonzero(kept > 0)):
-        total[y, x] += LIDAR_WEIGHT * np.exp(-abs(d[y, x] - kept[y, x]) / AGREEMENT_SCALE)
-        weights[y, x] += LIDAR_WEIGHT
-    np.testing.assert_allclose(r.confidence, total / weights, atol=1e-5)
-    # and it is not c_net alone: the measurements moved it where they exist
-    assert np.abs(r.confidence - r.network_confidence)[kept > 0].max() > 1e-3
+        r = lsn.fuse(left, right, lidar, classical=None, **kw)
+        d = r.disparity.astype(np.float64)
+        kept = np.where(r.kept_left, r.lidar_left, 0.0)
+        total = r.network_confidence.astype(np.float64).copy()
+        weights = np.ones_like(total)
+        for y, x in zip(*np.nonzero(kept > 0)):
+            total[y, x] += LIDAR_WEIGHT * np.exp(-abs(d[y, x] - kept[y, x]) / AGREEMENT_SCALE)
+            weights[y, x] += LIDAR_WEIGHT
+        np.testing.assert_allclose(r.confidence, total / weights, atol=1e-5)
+        # and it is not c_net alone: the measurements moved it where they exist
+        assert np.abs(r.confidence - r.network_confidence)[kept > 0].max() > 1e-3
 
 
 # -- sparsification ------------------------------------------------------------------------

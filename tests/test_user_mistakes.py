@@ -295,7 +295,10 @@ def test_the_eval_examples_name_arguments_their_datasets_take(tmp_path):
     from lsn.cli import _parser
     from lsn.commands.eval import EXAMPLE, parse_dataset_args
 
+    parsed = []
     for line in EXAMPLE.splitlines():
         args = _parser().parse_args(shlex.split(line, comments=True)[1:])
-        parse_dataset_args(args.dataset, None if args.root is None else str(tmp_path),
-                           args.arg)
+        parsed.append(parse_dataset_args(args.dataset, None if args.root is None
+                                         else str(tmp_path), args.arg))
+    assert len(parsed) == len(EXAMPLE.splitlines()) >= 2
+    assert any("scenes" in str(found) for found in parsed)  # the middlebury line's argument
