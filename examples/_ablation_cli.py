@@ -43,6 +43,12 @@ REPO = EXAMPLES.parent
 ABLATIONS = REPO / "pretraining" / "ablations"
 """Where the committed runs of the CPU-scale tables are (``pretraining/ablations/tables.sh``)."""
 
+NEUTRAL_START = ABLATIONS / "neutral-supervised" / "neutral-supervised.safetensors"
+"""The start of every committed table's runs (issues 32 and 41)."""
+
+NEUTRAL_WORDS = (f"the neutral start {NEUTRAL_START.name} (stereo learned from synthetic "
+                 "ground truth, never a Lidar input nor a Lidar loss)")
+
 CPU_STEPS = inspect.signature(cpu_scale).parameters["steps"].default
 """Training steps of a row at CPU scale by default: :func:`lsn.ablation.cpu_scale`'s."""
 
@@ -107,6 +113,7 @@ def parse(name: str, description: str, argv: Sequence[str] | None = None, *,
     if extra is not None:
         extra(parser)
     args = parser.parse_args(argv)
+    args.name = name
     if args.scale == "paper" and args.root is None:
         parser.error("--scale paper needs --root (the KITTI folder)")
     for option in ("steps", "threads"):
@@ -204,12 +211,13 @@ def committed_options(committed: Committed) -> Callable[[argparse.ArgumentParser
 
 
 def judge_committed(args: argparse.Namespace, committed: Committed,
-                    verified: dict[str, str] | None = None):
+                    verified: dict[str, str] | None = None, stereo_only: Sequence[str] = ()):
     """The committed runs of ``committed`` (``args.runs``, ``args.seeds``; in smoke mode
     only what is finished, else trained first where unfinished) judged on the ``args.split``
     scenes (smoke: :data:`SMOKE_SCENES`) with their 64-line Lidar, the network alone, at
     ``args.eval_scale``; ``verified`` adds rows (new name -> a row's name) of a row's networks
-    judged with a Verify pass at test. Returns (row -> seed -> network, the scenes, metric
+    judged with a Verify pass at test; the rows ``stereo_only`` are judged without the Lidar
+    input. Returns (row -> seed -> network, the scenes, metric
     -> row -> scene -> seed -> value, the note under the table)."""
     nets = trained_runs(committed.rows, args.seeds, args.runs, committed.start,
                         train=not args.smoke, steps=args.steps, progress=args.progress)
@@ -218,14 +226,14 @@ def judge_committed(args: argparse.Namespace, committed: Committed,
     scenes = validation_scenes(args.root, split="all" if args.smoke else args.split,
                                lines=(LINES,), real_lines=(LINES,), seed=0, names=names)
     extra = {name: nets[row] for name, row in (verified or {}).items()}
-    judged = judge({**nets, **extra}, scenes, scale=args.eval_scale, verified=set(extra))
+    judged = judge({**nets, **extra}, scenes, scale=args.eval_scale, verified=set(extra),
+                   stereo_only=set(stereo_only))
     spec = row_run_spec(committed.rows[0])
     data = spec.data
     note = (f"CPU scale: lidarstereonet-lite (D = {spec.model.matching.max_disparity}) from "
             f"{committed.start_words}, {args.steps or spec.train.steps} steps a row, batch 1, crop "
-            f"{data.crop[0]}x{data.crop[1]}, lr {spec.train.lr:g}, on the real KITTI raw "
-            f"frames with their scans, synthetic scenes (the scanner Lidar preset) and the "
-            f"unlabeled Middlebury 2014 pairs, seeds {' '.join(map(str, args.seeds))}; judged "
+            f"{data.crop[0]}x{data.crop[1]}, lr {spec.train.lr:g}, on {data_words(data)}, "
+            f"seeds {' '.join(map(str, args.seeds))}; judged "
             f"on the {len(scenes)} {split} scenes, the network alone with their {LINES}-line "
             f"Lidar, at {args.eval_scale:g}x size (the {LIDAR_ROW} row: the input Lidar on its "
             f"own points); mean over scenes of the mean over seeds [95% interval] (two-stage "
@@ -233,11 +241,27 @@ def judge_committed(args: argparse.Namespace, committed: Committed,
     return nets, scenes, judged, note
 
 
+DATASET_WORDS = {"kitti_raw": "the real KITTI raw frames with their scans",
+                 "synthetic": "synthetic scenes (the {noise} Lidar preset)",
+                 "middlebury": "the unlabeled Middlebury 2014 pairs"}
+"""How the note under a table names a recipe's datasets (``{noise}``: the dataset's own)."""
+
+
+def data_words(data) -> str:
+    """The datasets of a run spec's ``data`` (its dataset and its mix), in words."""
+    parts = [(data.dataset, data.args)] + [(p.dataset, p.args) for p in data.mix or ()]
+    words = [DATASET_WORDS.get(name, f"the {name} dataset").format(
+        noise=args.get("noise", "default")) for name, args in parts]
+    return ", ".join(words[:-1]) + " and " + words[-1] if len(words) > 1 else words[0]
+
+
 CURVE_WINDOW = 100
 """Steps a point of the learning curves averages."""
 
 TERMS = {"loss": "training loss (all terms)",
-         "lidar": "Lidar term L_l (frames with Lidar points)"}
+         "lidar": "Lidar term L_l (frames with Lidar points)",
+         "warping": "warping term L_w",
+         "plane": "plane fitting term L_p"}
 
 
 def curves_section(committed: Committed, args: argparse.Namespace,
@@ -260,6 +284,61 @@ def curves_section(committed: Committed, args: argparse.Namespace,
         parts.append(f"Learning curve, {TERMS[key]}, by steps (mean over the window and the "
                      f"{len(args.seeds)} seeds):\n\n" + "\n".join(lines))
     return "\n\n".join(parts)
+
+
+PAPER_STEPS = 5 * 42_104
+"""Steps of a row at the paper's scale (5 epochs of the 42,104 KITTI odometry frames, batch 1:
+``docs/paper-scale.md``)."""
+
+FLAT = 0.02
+"""A learning curve is flat where its last window is within this share of the window
+:data:`FLAT_STEPS` steps before."""
+FLAT_STEPS = 500
+
+
+def resolution_section(committed: Committed, judged, args: argparse.Namespace,
+                       metric: str = "kitti_bad3") -> str:
+    """What would tell apart the rows this table does not (a markdown paragraph): for each
+    pair the paper orders whose paired interval holds 1, the scenes that would narrow the
+    interval enough if the ratio held (the half-width falls as one over the root of the
+    scenes), and from the learning curves whether more steps would still move the rows;
+    with what the paper's scale costs (``docs/paper-scale.md``)."""
+    from lsn.ablation import compare
+
+    values = judged[metric]
+    ranked = sorted((r for r in committed.rows if r.paper and metric in r.paper),
+                    key=lambda r: r.paper[metric])
+    scenes = len(values[ranked[0].name])
+    open_pairs = []
+    for i, ahead in enumerate(ranked):
+        for behind in ranked[i + 1:]:
+            verdict, s = compare(values, ahead.name, behind.name)
+            if verdict != "not told apart":
+                continue
+            gap, half = abs(s["ratio"] - 1), (s["ratio_high"] - s["ratio_low"]) / 2
+            need = (f"about {math.ceil(scenes * (half / gap) ** 2)} scenes (now {scenes}) if "
+                    f"the ratio held" if gap >= 0.005 else
+                    "no number of scenes: the rows are within 0.5% of each other")
+            open_pairs.append(f"{ahead.name} / {behind.name} ({s['ratio']:.3f}x, the interval "
+                              f"{half:.3f} either side): {need}")
+    if not open_pairs:
+        return "Every pair the paper orders is told apart at this scale."
+    curves = learning_curves(committed.rows, args.seeds, args.runs, key="loss",
+                             window=CURVE_WINDOW)
+    back = FLAT_STEPS // CURVE_WINDOW
+    changes = {name: curve[-1] / curve[-1 - back] - 1 for name, curve in curves.items()
+               if len(curve) > back and curve[-1 - back] > 0}
+    moving = any(abs(change) > FLAT for change in changes.values())
+    steps = (f"Over the last {FLAT_STEPS} steps the training loss changed by "
+             + ", ".join(f"{name} {change:+.1%}" for name, change in changes.items()) + ": "
+             + ("still moving, so more steps of this recipe may separate the rows."
+                if moving else "flat, so more steps of this recipe would not; more data and "
+                "the paper's network would.")) if changes else ""
+    return (f"Not told apart: {'; '.join(open_pairs)}. {steps} The paper's scale: "
+            f"{PAPER_STEPS:,} steps a row and seed on KITTI odometry at 256x512 with the "
+            f"paper's network (python examples/{args.name}.py --scale paper --root "
+            f"/data/kitti); at an assumed 1 s a step, {PAPER_STEPS / 3600:.0f} GPU hours a row "
+            "and seed (no GPU step was measured here: docs/paper-scale.md).")
 
 
 def start_share(row: Row, scale: Scale) -> float | None:

@@ -28,8 +28,9 @@ from typing import Sequence
 
 import torch
 
-from _ablation_cli import (ABLATIONS, Committed, committed_options, curves_section,
-                           judge_committed, parse, publish, scale_from, train_and_judge)
+from _ablation_cli import (ABLATIONS, NEUTRAL_START, NEUTRAL_WORDS, Committed,
+                           committed_options, curves_section, judge_committed, parse, publish,
+                           scale_from, train_and_judge)
 from lsn.ablation import (METRICS, Row, RunRow, interval_ordering, interval_table, ordering,
                           row_run_spec, table)
 from lsn.build import build_filter
@@ -60,10 +61,8 @@ VERIFIED = RunRow("Full model, Verify at test", RUN_ROWS[-1].spec, RUN_ROWS[-1].
 """The full model's runs judged with the loop at test too (a Verify pass cleans the input
 Lidar first): the paper drops the loop at test, finding "no performance drop"."""
 
-START = ABLATIONS / "neutral-supervised" / "neutral-supervised.safetensors"
-COMMITTED = Committed(RUN_ROWS, ABLATIONS / "table4" / START.stem, START, (0, 1, 2),
-                      f"the neutral start {START.name} (stereo learned from synthetic ground "
-                      "truth, never a Lidar input nor a Lidar loss)")
+COMMITTED = Committed(RUN_ROWS, ABLATIONS / "table4" / NEUTRAL_START.stem, NEUTRAL_START,
+                      (0, 1, 2), NEUTRAL_WORDS)
 """The runs of ``pretraining/ablations/tables.sh table4``."""
 
 

@@ -36,17 +36,24 @@ class RunRow:
         spec: the shipped run spec of the row (a name of ``lsn/specs``, or a JSON file).
         folder: the prefix of its run folders (``<folder>-seed<s>``).
         paper: the paper's figures for the row, by metric name (None: not a row of the paper).
+        runs: the folder of this row's runs where it is not the table's (a row two tables
+            share: Table 6's late fusion is Table 5's all-four-losses run); None: the table's.
+        start: this row's own start where it is not the table's (Table 6's rows: the start
+            fitted to their architecture); None: the table's.
     """
 
     name: str
     spec: str
     folder: str
     paper: dict[str, float] | None = None
+    runs: str | Path | None = None
+    start: str | Path | None = None
 
 
 def run_folder(runs: str | Path, row: RunRow, seed: int) -> Path:
-    """Where seed ``seed`` of ``row`` trains: ``<runs>/<row.folder>-seed<seed>``."""
-    return Path(runs) / f"{row.folder}-seed{int(seed)}"
+    """Where seed ``seed`` of ``row`` trains: ``<runs>/<row.folder>-seed<seed>`` (``runs``:
+    the table's runs, unless the row has its own, :attr:`RunRow.runs`)."""
+    return Path(row.runs if row.runs is not None else runs) / f"{row.folder}-seed{int(seed)}"
 
 
 def row_run_spec(row: RunRow, *, steps: int | None = None, seed: int = 0) -> Any:
@@ -104,7 +111,7 @@ def trained_runs(rows: Sequence[RunRow], seeds: Sequence[int], runs: str | Path,
                  progress: bool = False) -> dict[str, dict[int, torch.nn.Module]]:
     """Every row's network of every seed, in eval mode: the committed weights where a run has
     finished its spec's steps (or ``steps``), else, with ``train``, trained (resumed) from
-    ``start`` (None: the initialisation) first.
+    ``start`` (None: the initialisation; a row's own :attr:`RunRow.start` first) first.
 
     Raises:
         InputError: a run is unfinished and ``train`` is False, or ``start`` is missing.
@@ -118,12 +125,13 @@ def trained_runs(rows: Sequence[RunRow], seeds: Sequence[int], runs: str | Path,
             weights = folder / "weights.safetensors"
             want = row_run_spec(row, steps=steps, seed=seed).train.steps
             done = steps_done(folder)
+            origin = row.start if row.start is not None else start
             if not (weights.is_file() and done >= want):
-                if not train or (start is not None and not Path(start).is_file()):
-                    why = "training is off" if not train else f"its start {start} is missing"
+                if not train or (origin is not None and not Path(origin).is_file()):
+                    why = "training is off" if not train else f"its start {origin} is missing"
                     raise InputError(f"runs: row {row.name!r} seed {seed} is unfinished in "
                                      f"{folder} ({done} of {want} steps) and {why}")
-                weights = train_run(row, seed, runs, start, steps=steps, progress=progress)
+                weights = train_run(row, seed, runs, origin, steps=steps, progress=progress)
             nets.setdefault(row.name, {})[int(seed)] = create_model(None, pretrained=weights)
     return nets
 

@@ -28,7 +28,7 @@ Judged = dict[str, dict[str, dict[str, dict[int, float]]]]
 
 def judge(nets: Mapping[str, Mapping[int, torch.nn.Module]], scenes: Sequence[Any], *,
           scale: float = 0.5, metrics: Sequence[str] = METRICS,
-          verified: Collection[str] = ()) -> Judged:
+          verified: Collection[str] = (), stereo_only: Collection[str] = ()) -> Judged:
     """Every network of every row and seed on every validation scene, the network alone
     (:func:`lsn.evaluation.evaluate_model`, at ``scale`` times the scenes' size, judged at
     their full size) with the scene's own input Lidar; and the input Lidar itself as the
@@ -39,6 +39,8 @@ def judge(nets: Mapping[str, Mapping[int, torch.nn.Module]], scenes: Sequence[An
         verified: rows judged with the feedback loop at test too (a Verify pass cleans the
             input Lidar first, ``clean_lidar=True``); the others are the core architecture
             on the raw Lidar, as the paper judges.
+        stereo_only: rows judged with no Lidar input (Table 6's No Fusion: the Lidar only
+            supervised its training); they give no :data:`LIDAR_ROW` figures.
         scenes: :class:`lsn.data.validation.ValidationScene` s, one version each (their names
             are the keys).
 
@@ -51,17 +53,18 @@ def judge(nets: Mapping[str, Mapping[int, torch.nn.Module]], scenes: Sequence[An
     if len(set(names)) != len(names):
         raise InputError(f"scenes: expected one version a scene, got {names}")
     samples = [_scene_sample(scene, scene.lines or 64) for scene in scenes]
+    bare = [_scene_sample(scene, 0) for scene in scenes] if stereo_only else []
     out: Judged = {m: {} for m in metrics}
     for row, by_seed in nets.items():
         for seed, net in by_seed.items():
-            records = evaluate_model(net, samples, scale=scale,
+            records = evaluate_model(net, bare if row in stereo_only else samples, scale=scale,
                                      clean_lidar=True if row in verified else None)["per_image"]
             for record in records:
                 for m in metrics:
                     out[m].setdefault(row, {}).setdefault(record["name"], {})[seed] = \
                         float(record["metrics"][m])
                     lidar = record.get("lidar_metrics", {}).get(m)
-                    if lidar is not None:
+                    if lidar is not None and row not in stereo_only:
                         out[m].setdefault(LIDAR_ROW, {}).setdefault(record["name"], {})[
                             seed] = float(lidar)
     for m in metrics:  # the Lidar row where every scene has points, else none

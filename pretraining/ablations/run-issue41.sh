@@ -20,14 +20,18 @@ set -uo pipefail
 cd "$(dirname "$0")/../.."
 export JOBS=${JOBS:-2} THREADS=${THREADS:-1} LSN=${LSN:-.venv/bin/lsn}
 failed=()
-for table in table5 table6 plane; do
-    echo "run-issue41.sh: $table from $(date -u +%FT%TZ)"
-    if pretraining/ablations/tables.sh "$table" > "pretraining/ablations/$table.nohup.log" 2>&1
+# Seed 0 of every table first (each table then has a row set to judge), then seed 1; the
+# plane table has one row, so its two seeds run together (JOBS runs at once).
+for step in "table5 0" "table6 0" "plane 0 1" "table5 1" "table6 1"; do
+    read -r table seeds <<< "$step"
+    echo "run-issue41.sh: $table seeds $seeds from $(date -u +%FT%TZ)"
+    if SEEDS=$seeds pretraining/ablations/tables.sh "$table" \
+        >> "pretraining/ablations/$table.nohup.log" 2>&1
     then
-        echo "run-issue41.sh: $table done $(date -u +%FT%TZ)"
+        echo "run-issue41.sh: $table seeds $seeds done $(date -u +%FT%TZ)"
     else
-        echo "run-issue41.sh: $table failed, see pretraining/ablations/$table.nohup.log"
-        failed+=("$table")
+        echo "run-issue41.sh: $table seeds $seeds failed, see pretraining/ablations/$table.nohup.log"
+        failed+=("$table-seeds-${seeds// /-}")
     fi
 done
 [ ${#failed[@]} -eq 0 ] || { echo "run-issue41.sh: failed: ${failed[*]}"; exit 1; }

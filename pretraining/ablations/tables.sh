@@ -37,7 +37,8 @@
 # command's output beside it (<row>-seed<s>.log). START overrides the start (a safetensors
 # file, or init). JOBS rows run at once, each on THREADS torch threads (default 2 x 1: on
 # the 2 cores that trained 1.6x the steps a second of one row on 2 threads, 0.98 against
-# 0.62). PYTHON (for fit_start.py): default the python beside $LSN, else python3.
+# 0.62). PYTHON (for fit_start.py): default the python beside $LSN, else python3. SEEDS
+# overrides the table's seeds (e.g. SEEDS=0: one seed of every table first).
 set -euo pipefail
 LSN=${LSN:-lsn}
 JOBS=${JOBS:-2}
@@ -76,6 +77,7 @@ if [ -n "$fit" ] && [ -n "$start" ]; then  # Table 6: the start fitted to each r
     done
 fi
 export LSN start runs THREADS table fit
+seeds=${SEEDS:-$seeds}
 for seed in $seeds; do
     for row in $rows; do
         echo "$row $seed"

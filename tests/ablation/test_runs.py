@@ -90,6 +90,24 @@ def test_a_run_without_a_start_trains_from_the_initialisation(row_and_start, tmp
     assert any(not torch.equal(state[k], started[k]) for k in started)
 
 
+def test_a_row_of_another_table_keeps_its_own_runs_and_start(row_and_start, tmp_path):
+    """Table 6's late fusion is Table 5's run (RunRow.runs); its other rows start from the
+    start fitted to them (RunRow.start), not the table's."""
+    row, start = row_and_start
+    other = tmp_path / "table5"
+    shared = RunRow("Our method", row.spec, "all", runs=other)
+    assert run_folder(tmp_path / "table6", shared, 1) == other / "all-seed1"
+    own = tmp_path / "own.safetensors"
+    net = tiny_net(7)
+    save_weights(own, net, net.spec)
+    fitted = RunRow("Early", row.spec, "early", start=own)
+    trained_runs([fitted], [0], tmp_path / "table6", tmp_path / "gone.safetensors")
+    notes = json.loads((tmp_path / "table6" / "early-seed0" / "weights.json").read_text())
+    assert f"--init {own}" in notes["notes"]   # its own start, though the table's is missing
+    with pytest.raises(InputError, match=r"row 'Our method' seed 0 is unfinished in .*table5"):
+        trained_runs([shared], [0], tmp_path / "table6", start, train=False)
+
+
 def test_learning_curves_average_each_window_then_the_seeds(tmp_path):
     row = RunRow("r", "unused", "r")
     logs = {0: [(1, 1.0, 0.0), (2, 3.0, 2.0), (3, 5.0, 4.0)],   # step, loss, lidar
@@ -140,6 +158,14 @@ def test_judge_scores_every_scene_and_seed_as_evaluate_model_does():
                             clean_lidar=True)["per_image"]
     assert [verified[r["name"]][0] for r in direct] == pytest.approx(
         [r["metrics"]["kitti_bad3"] for r in direct])
+    bare = judge({"A": {0: nets["A"][0]}, "B": {0: nets["B"][0]}}, scenes, scale=1.0,
+                 stereo_only={"A"}, metrics=("kitti_bad3",))["kitti_bad3"]
+    direct = evaluate_model(nets["A"][0], [_scene_sample(s, 0) for s in scenes])["per_image"]
+    assert [bare["A"][r["name"]][0] for r in direct] == pytest.approx(
+        [r["metrics"]["kitti_bad3"] for r in direct])   # judged with no Lidar input
+    assert [bare["A"][n][0] for n in ("a@64", "b@64")] != [
+        judged["kitti_bad3"]["A"][n][0] for n in ("a@64", "b@64")]  # ... which the net uses
+    assert bare[LIDAR_ROW] == {n: {0: v[0]} for n, v in judged["kitti_bad3"][LIDAR_ROW].items()}
     with pytest.raises(InputError, match="scenes: expected one version a scene"):
         judge(nets, [scenes[0], scenes[0]])
     with pytest.raises(InputError, match="scenes: expected at least one"):

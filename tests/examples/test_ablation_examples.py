@@ -44,12 +44,6 @@ def example():
         yield lambda name: load(EXAMPLES / f"{name}.py", f"ablation_example_{name}")
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """The runs folder the four smoke tests share."""
-    return tmp_path_factory.mktemp("ablation_runs")
-
-
 def smoke(example, capsys, tmp_path, name: str, *options: str) -> tuple[ModuleType, str]:
     """Run example ``name`` with ``--smoke`` and ``options``; its module and table text, after
     checking that stdout is the table file."""
@@ -189,65 +183,92 @@ def test_feedback_loop(example, capsys, tmp_path):
     assert head.endswith(" held") == all(p[-1] == "better" for p in judged)
 
 
-@needs_data
-def test_losses(example, capsys, tmp_path, runs):
-    module, text = smoke(example, capsys, tmp_path, "losses", "--out", str(runs))
-    lines = check_document(text, "Table 5", "CPU")
-    scale = module.scale_from(module.parse("losses", "", ["--smoke"]))
-    rows, same = module.rows_for(scale)
-    assert [r.name for r in rows] == ["L_l", "L_w + L_s", "L_w + L_s + L_l",
-                                      "L_w + L_s + L_l + L_p"]
-    found = check_table(text, rows)
-    # the all-four row is the full model's run (the lite preset's loss is the paper's)
-    assert "the same run as the Full model of feedback_loop.py" in same and same in text
-    options = TrainOptions(**scale.train)
-    assert row_key(row_spec(rows[-1], scale), scale, options) == row_key(
-        row_spec(Row("Full model"), scale), scale, options)
-    check_ordering(lines[-1], rows, found)
+COMMITTED_SEEDS = {"losses": (0,), "fusion_strategies": (0,), "plane_fitting": (0,)}
+"""The seeds of each table whose runs are committed finished (tables.sh trains seed 1 next)."""
+
+
+def check_committed(module, text: str, curves: list[str]) -> None:
+    """A table judged from committed runs: each row's mean inside its interval and the
+    paper's figures beside it, the note naming the start and the seeds, a learning curve of
+    each of ``curves`` with a line a row, a note on what would tell the rows apart, and a
+    verdict that follows from the pairs' intervals."""
+    from lsn.ablation import run_folder
+
+    seeds = COMMITTED_SEEDS[module.NAME]
+    for row in module.RUN_ROWS:
+        for seed in seeds:
+            assert (run_folder(module.COMMITTED.runs, row, seed)
+                    / "weights.safetensors").is_file()   # committed
+    found = table_rows(text, ["row"] + [f"{LABELS[m]} (ours)" for m in METRICS] + [
+        f"{LABELS[m]} (paper)" for m in METRICS])
+    assert list(found) == [row.name for row in module.RUN_ROWS] + ["Input Lidar"]
+    for row in module.RUN_ROWS:
+        for value in found[row.name][:len(METRICS)]:
+            mean, low, high = map(float, CELL.fullmatch(value).groups())
+            assert low <= mean <= high
+        assert found[row.name][len(METRICS):] == [
+            f"{row.paper[m]:.4f}" if m in row.paper else "-" for m in METRICS]
+    assert re.search(r"^CPU scale: lidarstereonet-lite .* from the neutral start "
+                     r"neutral-supervised.safetensors .*, 1500 steps a row, .*on the real KITTI "
+                     r"raw frames with their scans and synthetic scenes \(the scanner Lidar "
+                     rf"preset\), seeds {' '.join(map(str, seeds))}; judged on the 1 smoke "
+                     r"scenes", text, re.M), text
+    for what in curves:
+        assert f"Learning curve, {what}" in text
+    curve = table_rows(text, ["row"] + [f"{w * 100 + 1}-{w * 100 + 100}" for w in range(15)])
+    assert list(curve) == [row.name for row in module.RUN_ROWS]
+    verdict = text.splitlines()[-1]
+    head, pairs = verdict.split(" at this scale: ")
+    ranked = sorted(module.RUN_ROWS, key=lambda r: r.paper["kitti_bad3"])
+    assert head.startswith(f"The paper's ordering by > 3 px "
+                           f"({' < '.join(r.name for r in ranked)}) ")
+    judged = [PAIR.fullmatch(p).groups() for p in pairs.rstrip(".").split("; ")]
+    assert [(a, b) for a, b, *_ in judged] == [
+        (a.name, b.name) for i, a in enumerate(ranked) for b in ranked[i + 1:]]
+    for *_, ratio, low, high, said in judged:
+        assert float(low) <= float(ratio) <= float(high)
+    assert head.endswith(" held") == all(p[-1] == "better" for p in judged)
+    apart = any(p[-1] == "not told apart" for p in judged)
+    assert ("Not told apart: " in text) == apart
+    assert ("Every pair the paper orders is told apart at this scale." in text) != apart
+
+
+def committed_smoke(example, capsys, tmp_path, name: str):
+    seeds = [str(s) for s in COMMITTED_SEEDS[name]]
+    return smoke(example, capsys, tmp_path, name, "--seeds", *seeds)
 
 
 @needs_data
-def test_fusion_strategies(example, capsys, tmp_path, runs):
-    module, text = smoke(example, capsys, tmp_path, "fusion_strategies", "--out", str(runs))
-    lines = check_document(text, "Table 6", "CPU")
-    scale = module.scale_from(module.parse("fusion_strategies", "", ["--smoke"]))
-    rows = module.rows_for(scale)
-    found = check_table(text, rows)
-    no_fusion, early, ours = (row_spec(r, scale) for r in rows)
-    assert rows[0].lidar_lines == 0 and rows[1].lidar_lines is None
-    assert no_fusion.lidar_encoder.type == "none" and no_fusion.fusion == "late"
-    assert early.lidar_encoder.type == "none" and early.fusion == "early"
-    assert no_fusion.matching.guidance == early.matching.guidance == "none"
-    assert ours.matching.guidance == "hint_plane"  # the lite preset's, turned off above
+def test_losses(example, capsys, tmp_path):
+    """Table 5 from the committed runs: the four loss rows on the core architecture."""
+    module, text = committed_smoke(example, capsys, tmp_path, "losses")
+    assert text.startswith("# Evaluation of different loss functions\n")
+    assert [r.name for r in module.RUN_ROWS] == ["L_l", "L_w + L_s", "L_w + L_s + L_l",
+                                                 "L_w + L_s + L_l + L_p"]
+    assert "\"evaluated on Core Architecture only\"" in text
+    check_committed(module, text, ["training loss (all terms)", "Lidar term L_l",
+                                   "warping term L_w"])
+
+
+@needs_data
+def test_fusion_strategies(example, capsys, tmp_path):
+    """Table 6 from the committed runs, late fusion being Table 5's all-four run."""
+    module, text = committed_smoke(example, capsys, tmp_path, "fusion_strategies")
+    assert [r.name for r in module.RUN_ROWS] == ["No Fusion", "Early fusion", "Our method"]
+    assert module.RUN_ROWS[-1].runs == EXAMPLES.parent / "pretraining" / "ablations" / \
+        "table5" / "neutral-supervised"
     assert "which the No Fusion and Early fusion rows turn off" in text
-    assert re.search(r"Our method 100% of its parameters", text)
-    check_ordering(lines[-1], rows, found)
+    assert "No Fusion is judged without the Lidar input." in text
+    check_committed(module, text, ["training loss (all terms)", "Lidar term L_l"])
 
 
 @needs_data
-def test_plane_fitting(example, capsys, tmp_path, runs):
-    module, text = smoke(example, capsys, tmp_path, "plane_fitting", "--out", str(runs))
-    lines = check_document(text, "the supplementary material's \"Hard versus Soft Plane "
-                           "Fitting\"", "CPU")
-    groups = [module.rows_at(n) for n in (300, 1000)]
-    rows = [row for pair in groups for row in pair]
-    assert [r.name for r in rows] == ["Soft (SLIC 300)", "Hard (SLIC 300)",
-                                      "Soft (SLIC 1000)", "Hard (SLIC 1000)"]
-    found = check_table(text, rows)
-    assert [cells[6] for cells in found.values()] == ["0.0327", "0.0452"] * 2  # > 3 px only
+def test_plane_fitting(example, capsys, tmp_path):
+    """Soft against hard plane fitting from the committed runs: the paper's bad-3 only."""
+    module, text = committed_smoke(example, capsys, tmp_path, "plane_fitting")
+    assert [r.name for r in module.RUN_ROWS] == ["Soft (SLIC 1000)", "Hard (SLIC 1000)"]
     assert "Stereo SLIC, 3.97%, has no counterpart here: we have SLIC only" in text
-    first, second = lines[-1].split(" 1000 segments: ")
-    assert first.startswith("300 segments: ")
-    check_ordering(first.removeprefix("300 segments: "), groups[0], found)
-    check_ordering(second, groups[1], found)
-    # the second count trains on its own data; the first's soft row is the full model
-    scale = module.scale_from(module.parse("plane_fitting", "", ["--smoke"]))
-    options = TrainOptions(**scale.train)
-    keys = {row_key(row_spec(r, s), s, options) for r, s in
-            [(Row("Full model"), scale), (groups[0][0], module.with_superpixels(scale, 300))]}
-    assert len(keys) == 1
-    other = module.with_superpixels(scale, 1000)
-    assert other.data["superpixels"] == 1000 and scale.data["superpixels"] == 300
+    check_committed(module, text, ["training loss (all terms)", "plane fitting term L_p"])
 
 
 # -- paper scale on a fake KITTI tree ---------------------------------------------------------
@@ -282,3 +303,21 @@ def test_feedback_loop_at_paper_scale(example, capsys, tmp_path, kitti):
     assert "| Lidar points |" not in text
     check_ordering(lines[-1], module.ROWS, found)
     assert len(list((tmp_path / "runs").glob("*/last.pt"))) == 3
+
+
+def test_paper_scale_loss_and_fusion_rows_are_the_core_architecture(example, kitti):
+    """The paper: "all ablation studies on losses and fusion strategies are evaluated on Core
+    Architecture only"; so is each paper-scale row, and the all-four row is Type 1's run."""
+    from lsn.ablation import paper_scale
+
+    scale = paper_scale(kitti, epochs=1)
+    rows, same = example("losses").rows_for(scale)
+    assert all(row_spec(r, scale).feedback.mode == "type1" for r in rows)
+    assert same.endswith("the same run as Type 1 of feedback_loop.py.")
+    options = TrainOptions(**scale.train)
+    assert row_key(row_spec(rows[-1], scale), scale, options) == row_key(
+        row_spec(Row("Type 1", {"feedback": {"mode": "type1"}}), scale), scale, options)
+    fusion = example("fusion_strategies").rows_for(scale)
+    assert all(row_spec(r, scale).feedback.mode == "type1" for r in fusion)
+    assert [row_spec(r, scale).fusion for r in fusion] == ["late", "early", "late"]
+    assert row_spec(fusion[0], scale).lidar_encoder.type == "none"
