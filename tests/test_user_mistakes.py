@@ -47,6 +47,13 @@ def _file(name, write):
     return made
 
 
+def _image(path, image):
+    from lsn.io import write_image
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_image(path, image)
+
+
 def _text(name, text):
     return _file(name, lambda path: path.write_text(text))
 
@@ -129,6 +136,14 @@ CLI_MISTAKES = {
     "the same image as left and right": (
         [Pair(["left.png", "left.png"])],
         ["right: expected the right camera's image, got the same pixels as left"]),
+    "an --out whose colour preview is the left image": (
+        [Pair([_file("out/color/left.png", lambda path: _image(path, LEFT)), "right.png"])],
+        ["--out", "expected a folder where no output is an input",
+         "color/left.png is LEFT '", "writing it would destroy it"]),
+    "an --out whose disparity is the input Lidar PNG": (
+        ["--lidar", _file("out/disparity/left.png", lambda path: __import__("lsn.io").io
+                          .write_disparity_png(path, TRUTH)), "--focal", 50, "--baseline", 0.2],
+        ["got one whose disparity/left.png is --lidar '"]),
 }
 
 
@@ -302,3 +317,198 @@ def test_the_eval_examples_name_arguments_their_datasets_take(tmp_path):
                                          else str(tmp_path), args.arg))
     assert len(parsed) == len(EXAMPLE.splitlines()) >= 2
     assert any("scenes" in str(found) for found in parsed)  # the middlebury line's argument
+
+
+def _main(capsys, *argv):
+    """``lsn ARGV...`` in-process: (exit code, stdout, stderr)."""
+    capsys.readouterr()
+    code = main([str(arg) for arg in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_check_calibration_says_a_swapped_pair_as_lsns_other_warnings(capsys, tmp_path):
+    """The swapped-pair warning of ``lsn check-calibration`` was a raw Python warning with its
+    category and source line."""
+    from lsn.data import Calibration
+    from lsn.data.calibration import write_calibration
+    from lsn.io import write_image
+
+    left, right, _ = shifted_pair(8, 64, 192)
+    write_image(tmp_path / "left.png", right)  # exchanged
+    write_image(tmp_path / "right.png", left)
+    write_calibration(tmp_path / "calib.txt", Calibration(
+        P_left=[[50.0, 0, 96, 0], [0, 50.0, 32, 0], [0, 0, 1, 0]],
+        P_right=[[50.0, 0, 96, -10.0], [0, 50.0, 32, 0], [0, 0, 1, 0]]))
+    z = 50.0 * 0.2 / 8  # m: the pair's 8 px
+    u, v = np.random.default_rng(0).uniform((0, 0), (192, 64), (6000, 2)).T
+    np.stack([(u - 96) * z / 50, (v - 32) * z / 50, np.full_like(u, z), np.full_like(u, 0.5)],
+             1).astype(np.float32).tofile(tmp_path / "scan.bin")
+    code, _, err = _main(capsys, "check-calibration", "--left", tmp_path / "left.png",
+                         "--right", tmp_path / "right.png", "--lidar", tmp_path / "scan.bin",
+                         "--calib", tmp_path / "calib.txt")
+    assert code == 0, err
+    assert ("lsn check-calibration: warning: left, right: the pair looks swapped (left and "
+            "right exchanged)") in err, err
+    assert "Warning:" not in err and len(err.strip().splitlines()) == 1, err
+
+
+def _kitti2015(root, names=("000046_10", "000047_10")):
+    """A KITTI 2015 folder of the 32 x 64 pair under ``names``, with ground truth and the
+    calibration of :func:`_calibration`."""
+    from lsn.io import write_disparity_png
+
+    base = root / "training"
+    for name in names:
+        _image(base / "image_2" / f"{name}.png", LEFT)
+        _image(base / "image_3" / f"{name}.png", RIGHT)
+        (base / "disp_occ_0").mkdir(exist_ok=True)
+        write_disparity_png(base / "disp_occ_0" / f"{name}.png", TRUTH)
+        (base / "calib_cam_to_cam").mkdir(exist_ok=True)
+        (base / "calib_cam_to_cam" / f"{name[:6]}.txt").write_text(
+            "R_rect_00: 1 0 0 0 1 0 0 0 1\nP_rect_02: 50 0 32 0 0 50 16 0 0 0 1 0\n"
+            "P_rect_03: 50 0 32 -10 0 50 16 0 0 0 1 0\n")
+    return root
+
+
+@pytest.mark.parametrize("ids", ["ids=46", 'ids="46"', "ids=000046_10", "ids=[46]"])
+def test_one_id_where_a_dataset_takes_a_list_is_a_list_of_it(ids, capsys, tmp_path):
+    """Issue 43, item 3: ``--arg ids=46`` was a TypeError, ``ids="46"`` read digit by digit
+    ("no frames found")."""
+    import json
+
+    code, _, err = _main(capsys, "eval", "kitti2015", _kitti2015(tmp_path / "k15"), "--arg",
+                         ids, "--classical", "none", "--no-progress", "--json",
+                         tmp_path / "found.json")
+    assert code == 0, err
+    found = json.loads((tmp_path / "found.json").read_text())
+    assert [image["name"] for image in found["per_image"]] == ["000046_10"]
+
+
+# mistake -> (lsn eval's arguments, fragments of its one line on stderr); a function of
+# tmp_path gives a folder it makes there
+EVAL_MISTAKES = {
+    "one camera id where the pair's two go": (
+        ["kitti2015", _kitti2015, "--arg", "cameras=2"],
+        ["--arg 'cameras': expected a list of 2 (int, int) for dataset 'kitti2015' (its "
+         "default: [2, 3]), got 2"]),
+    "a list of one camera id": (
+        ["kitti_raw", lambda tmp_path: tmp_path, "--arg", "cameras=[2]"],
+        ["--arg 'cameras': expected a list of 2 (int, int) for dataset 'kitti_raw'",
+         "got [2]"]),
+    "one number as the synthetic scenes' size": (
+        ["synthetic", "--arg", "size=64"],
+        ["--arg 'size': expected a list of 2 (int, int) for dataset 'synthetic' (its "
+         "default: [256, 512]), got 64"]),
+}
+
+
+@pytest.mark.parametrize("mistake", list(EVAL_MISTAKES))
+def test_an_eval_mistake_gets_one_line_and_exit_2(mistake, capsys, tmp_path):
+    argv, fragments = EVAL_MISTAKES[mistake]
+    argv = [arg(tmp_path) if callable(arg) else arg for arg in argv]
+    code, _, err = _main(capsys, "eval", *argv, "--classical", "none", "--no-progress")
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+
+
+def _folder(root, left=("000000", "000002"), right=("000000", "000002"), scans=()):
+    """A folder in lsn.data.StereoFolder's layout: the 32 x 64 pair as left/NAME.png and
+    right/NAME.png for the names given, SCAN as points/NAME.bin, the calibration of
+    :func:`_calibration`."""
+    from lsn.data.calibration import write_calibration
+
+    for side, names, image in (("left", left, LEFT), ("right", right, RIGHT)):
+        for name in names:
+            _image(root / side / f"{name}.png", image)
+    for name in scans:
+        (root / "points").mkdir(parents=True, exist_ok=True)
+        SCAN.tofile(root / "points" / f"{name}.bin")
+    write_calibration(root / "calib.txt", _calibration())
+    return root
+
+
+FAST = ("--classical", "none", "--max-disparity", 16)
+
+
+def test_a_folder_says_what_its_frames_leave_out(capsys, tmp_path):
+    """Issue 43, item 10: a left image without its right one was dropped without a word, a
+    scan named as no image left its frame stereo-only."""
+    root = _folder(tmp_path / "rig", left=("000000", "000001", "000002", "000007"),
+                   right=("000000", "000002", "000009"), scans=("000000", "scan_0002"))
+    code, out, err = _main(capsys, "infer", "--folder", root, "--out", tmp_path / "out", *FAST)
+    assert code == 0, err
+    said = [line for line in err.splitlines() if "--folder" in line]
+    assert len(said) == 1, err
+    for fragment in (f"lsn infer: warning: --folder {str(root)!r}: 2 frames",
+                     "2 left images without a right one (dropped): 000001, 000007",
+                     "1 right images without a left one (dropped): 000009",
+                     "1 frames without a file in points/ (stereo only): 000002",
+                     "1 files in points/ that are no frame's Lidar", "scan_0002.bin"):
+        assert fragment in said[0], said[0]
+    assert "000000: 32 x 64 (H x W), 55 Lidar points" in out, out
+
+
+def test_a_folder_none_of_whose_scans_is_a_frames_is_refused(capsys, tmp_path):
+    """Issue 43, item 10: it ran stereo-only with exit 0."""
+    root = _folder(tmp_path / "rig", scans=("scan_0000", "scan_0002"))
+    code, _, err = _main(capsys, "infer", "--folder", root, "--out", tmp_path / "out", *FAST)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err
+    assert (f"--folder: {str(root)!r} has 2 files in points/ (e.g. 'scan_0000.bin') but none "
+            "is a frame's Lidar: expected points/NAME.bin (or .npy, .txt") in lines[0], lines[0]
+    assert "NAME a pair's name (e.g. '000000')" in lines[0], lines[0]
+
+
+def test_a_kitti_drive_with_text_scans_uses_them(capsys, tmp_path):
+    """Issue 43, item 10: a KITTI raw drive whose scans are .txt ran stereo-only, exit 0."""
+    date = tmp_path / "2011_09_26"
+    drive = date / "2011_09_26_drive_0001_sync"
+    _image(drive / "image_02" / "data" / "0000000000.png", LEFT)
+    _image(drive / "image_03" / "data" / "0000000000.png", RIGHT)
+    (drive / "velodyne_points" / "data").mkdir(parents=True)
+    np.savetxt(drive / "velodyne_points" / "data" / "0000000000.txt", SCAN)
+    (date / "calib_cam_to_cam.txt").write_text(
+        "R_rect_00: 1 0 0 0 1 0 0 0 1\nP_rect_02: 50 0 32 0 0 50 16 0 0 0 1 0\n"
+        "P_rect_03: 50 0 32 -10 0 50 16 0 0 0 1 0\n")
+    (date / "calib_velo_to_cam.txt").write_text("R: 1 0 0 0 1 0 0 0 1\nT: 0 0 0\n")
+    code, out, err = _main(capsys, "infer", "--folder", drive, "--out", tmp_path / "out", *FAST)
+    assert code == 0, err
+    assert "0000000000: 32 x 64 (H x W), 55 Lidar points" in out, out
+
+
+def test_a_folder_run_into_itself_leaves_its_inputs_as_they_were(capsys, tmp_path):
+    """Issue 43, item 11: ``--out`` the input folder writes beside the inputs, never over
+    them."""
+    root = _folder(tmp_path / "rig", scans=("000000", "000002"))
+    before = {path: path.read_bytes() for path in root.rglob("*") if path.is_file()}
+    code, _, err = _main(capsys, "infer", "--folder", root, "--out", root, *FAST)
+    assert code == 0, err
+    assert {path: path.read_bytes() for path in before} == before
+    assert (root / "disparity" / "000000.png").is_file()
+
+
+def test_a_pair_rerun_removes_what_it_does_not_write_again(capsys, tmp_path):
+    """Issue 43, item 12: a rerun without --calib left the earlier run's depth/ and
+    depth_sigma/ beside the new disparity."""
+    from lsn.data.calibration import write_calibration
+    from lsn.io import write_image
+
+    write_image(tmp_path / "left.png", LEFT)
+    write_image(tmp_path / "right.png", RIGHT)
+    write_calibration(tmp_path / "calib.txt", _calibration())
+    pair = (tmp_path / "left.png", tmp_path / "right.png", "--out", tmp_path / "out",
+            "--max-disparity", 16)
+    code, _, err = _main(capsys, "infer", *pair, "--calib", tmp_path / "calib.txt")
+    assert code == 0, err
+    earlier = {kind for kind in ("depth", "depth_sigma")
+               if (tmp_path / "out" / kind / "left.png").is_file()}
+    assert "depth" in earlier
+    code, out, err = _main(capsys, "infer", *pair)
+    assert code == 0, err
+    assert not any((tmp_path / "out" / kind / "left.png").exists() for kind in earlier)
+    assert (tmp_path / "out" / "disparity" / "left.png").is_file()
+    assert (f"lsn infer: left: removed {', '.join(f'{kind}/left.png' for kind in sorted(earlier))}"
+            ": an earlier run's, which this run does not write") in out, out

@@ -9,10 +9,13 @@ them in the order ``lsn --help`` shows. Commands that compute take the runtime o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
+import warnings
+from typing import Iterator
 
-from lsn.errors import LsnError
+from lsn.errors import InputWarning, LsnError
 
 COMMANDS = ("demo", "train", "infer", "eval", "export", "list", "spec", "check_calibration",
             "view")
@@ -58,3 +61,28 @@ def apply_runtime_options(args: argparse.Namespace):
         return usable_device(args.device, "--device")
     except InputError as error:
         raise UsageError(str(error)) from None
+
+
+@contextlib.contextmanager
+def said_warnings(command: str, where: str = "",
+                  skip: tuple[type[Warning], ...] = ()) -> Iterator[None]:
+    """Within it, each :class:`lsn.errors.InputWarning` (a likely mistake in the input) is
+    said as lsn's other warnings are, once the block ends without an error: one line
+    ``lsn COMMAND: warning: WHERE<message>`` on stderr (each text once), not Python's with
+    its category and source line. Warnings of ``skip`` are left unsaid; any other is shown
+    as Python shows it."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", InputWarning)
+        yield
+    said = set()
+    for warning in caught:
+        if issubclass(warning.category, skip):
+            continue
+        if issubclass(warning.category, InputWarning):
+            line = " ".join(str(warning.message).split())
+            if line not in said:
+                said.add(line)
+                print(f"lsn {command}: warning: {where}{line}", file=sys.stderr, flush=True)
+        else:
+            warnings.showwarning(warning.message, warning.category, warning.filename,
+                                 warning.lineno)

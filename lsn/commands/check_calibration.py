@@ -11,7 +11,7 @@ import argparse
 import json
 from pathlib import Path
 
-from lsn.commands import UsageError
+from lsn.commands import UsageError, said_warnings
 
 NAME = "check-calibration"
 HELP = ("check a rig's Lidar-camera calibration on one frame or a recording: the best "
@@ -33,8 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the left image (rectified, or raw with --rig); with --bag its topic")
     parser.add_argument("--right", default=None, help="the right image; with --bag its topic")
     parser.add_argument("--lidar", default=None,
-                        help="the scan (.bin, .npy, .pcd, .ply, .las; any point order); with "
-                        "--bag its PointCloud2 topic")
+                        help="the scan (.bin, .npy, .txt, .pcd, .ply, .las; any point order); "
+                        "with --bag its PointCloud2 topic")
     parser.add_argument("--folder", default=None,
                         help="instead of one frame: a recording as a folder (left/, right/, "
                         "points/ and calib files, lsn.data.StereoFolder's layout, or a KITTI raw "
@@ -80,7 +80,7 @@ def _recording(args: argparse.Namespace):
                 [f.stamps["lidar"] for f in found])
     if args.left is not None or args.right is not None or args.lidar is not None:
         raise UsageError("--folder: give either a folder or --left, --right, --lidar, not both")
-    frames = folder_frames(Path(args.folder), tuple(args.cameras))
+    frames = folder_frames(Path(args.folder), tuple(args.cameras), "check-calibration")
     calib = existing(args.calib, "--calib")
     for frame in frames:
         frame.calib = frame.calib or calib
@@ -135,7 +135,8 @@ def _check_recording(args: argparse.Namespace, rig):
                                       None if before is None else before.scan,
                                       None if after is None else after.scan, *gaps,
                                       name=frames[i].name))
-    return check_recording(recorded)
+    with said_warnings("check-calibration"):
+        return check_recording(recorded)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -163,7 +164,9 @@ def run(args: argparse.Namespace) -> int:
         if loaded.scan is None:
             raise UsageError(f"--lidar: expected a scan (points), got a disparity map "
                              f"({args.lidar})")
-        found = check_calibration(loaded.left, loaded.right, loaded.scan, loaded.calibration)
+        with said_warnings("check-calibration"):
+            found = check_calibration(loaded.left, loaded.right, loaded.scan,
+                                      loaded.calibration)
     print(found)
     if args.json:
         atomic_write_bytes(Path(args.json), (json.dumps(found.to_json(), indent=1) + "\n").encode())

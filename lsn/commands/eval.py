@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
     if args.max_frames is not None and args.max_frames < 1:
         raise UsageError(f"--max-frames: expected a positive number, got {args.max_frames}")
     dataset_args = parse_dataset_args(args.dataset, args.root, args.arg)
-    dataset = make_dataset(args.dataset, dataset_args)
+    dataset = make_dataset(args.dataset, dataset_args, label="--arg")
     device = apply_runtime_options(args)
     net = load_model_from_args(args, device)
     results = evaluate_model(net, dataset, max_frames=args.max_frames, bf16=args.bf16,

@@ -53,9 +53,11 @@ def existing(path: str | Path | None, what: str) -> Path | None:
 
 def kitti_drive_frames(root: Path, cameras=(2, 3)) -> list[Frame]:
     """The frames of a KITTI raw drive as it is downloaded: ``image_0L/data/*.png`` and
-    ``image_0R/data/*.png`` (``cameras``), ``velodyne_points/data/*.bin`` where there, and the
-    date folder above it (``calib_cam_to_cam.txt``, ``calib_velo_to_cam.txt``) as the
-    calibration; a frame is a stem both cameras have."""
+    ``image_0R/data/*.png`` (``cameras``), ``velodyne_points/data/*.bin`` (or ``.txt``, the
+    text scans) where there, and the date folder above it (``calib_cam_to_cam.txt``,
+    ``calib_velo_to_cam.txt``) as the calibration; a frame is a stem both cameras have."""
+    from lsn.data.folder import IMAGE_SUFFIXES, POINT_SUFFIXES, find_file
+
     left, right = (root / f"image_{c:02d}" / "data" for c in cameras)
     if not right.is_dir():
         raise UsageError(f"--folder: the KITTI drive {str(root)!r} has {left.parent.name}/ but "
@@ -63,20 +65,82 @@ def kitti_drive_frames(root: Path, cameras=(2, 3)) -> list[Frame]:
     calib = root.parent if (root.parent / "calib_cam_to_cam.txt").is_file() else None
     scans = root / "velodyne_points" / "data"
     frames = []
-    for image in sorted(left.glob("*.png")):
-        other = right / image.name
-        if other.is_file():
-            scan = scans / f"{image.stem}.bin"
-            frames.append(Frame(image.stem, image, other, scan if scan.is_file() else None,
+    for stem, image in _images(left).items():
+        other = find_file(right, stem, IMAGE_SUFFIXES)
+        if other is not None:
+            frames.append(Frame(stem, image, other, find_file(scans, stem, POINT_SUFFIXES),
                                 None, calib))
     return frames
 
 
-def folder_frames(root: Path, cameras=(2, 3)) -> list[Frame]:
+def _images(folder: Path) -> dict[str, Path]:
+    """``{stem: path}`` of the images in ``folder``, by name ({} without the folder)."""
+    from lsn.data.folder import IMAGE_SUFFIXES
+
+    return {p.stem: p for p in sorted(folder.iterdir())
+            if p.suffix.lower() in IMAGE_SUFFIXES} if folder.is_dir() else {}
+
+
+def _listed(names: list[str], shown: int = 5) -> str:
+    """The first ``shown`` of ``names`` and ", ..." for the others."""
+    return ", ".join(names[:shown]) + (", ..." if len(names) > shown else "")
+
+
+def check_matched(root: Path, frames: list[Frame], images: tuple[Path, Path],
+                  lidar: dict[Path, tuple[str, ...]], command: str) -> None:
+    """Say on one line (``lsn COMMAND: warning: ...`` on stderr) what a folder's frames leave
+    out: images of one side without the other's (dropped), frames without a Lidar file where
+    the folder has one (stereo only), files of the Lidar folders that no frame reads (named
+    as no pair, or of another kind than the folder's ``lidar[folder]`` suffixes); each
+    counted, a few named. A folder whose Lidar folders hold files none of which is a frame's
+    is refused (UsageError): it would run stereo-only. ``images``: the left and right image
+    folders."""
+    def rel(path: Path) -> str:
+        return path.relative_to(root).as_posix() + "/"
+
+    def named(folder: Path) -> str:  # the files a frame of the folder reads
+        kinds = lidar[folder]
+        return f"{rel(folder)}NAME{kinds[0]}" + (f" (or {', '.join(kinds[1:])})"
+                                                  if len(kinds) > 1 else "")
+
+    left, right = (_images(folder) for folder in images)
+    used = {frame.lidar for frame in frames}
+    with_lidar = {frame.name for frame in frames if frame.lidar is not None}
+    files = {folder: [p for p in sorted(folder.iterdir())
+                      if p.is_file() and not p.name.startswith(".")]
+             for folder in lidar if folder.is_dir()}
+    held = [folder for folder in files if files[folder]]
+    if held and not with_lidar:
+        folder = held[0]
+        raise UsageError(f"--folder: {str(root)!r} has {len(files[folder])} files in "
+                         f"{rel(folder)} (e.g. {files[folder][0].name!r}) but none is a "
+                         f"frame's Lidar: expected {named(folder)}, NAME a pair's name (e.g. "
+                         f"{frames[0].name!r})")
+    parts = [f"{len(names)} {have} images without a {lack} one (dropped): {_listed(names)}"
+             for names, have, lack in ((sorted(set(left) - set(right)), "left", "right"),
+                                       (sorted(set(right) - set(left)), "right", "left"))
+             if names]
+    alone = [frame.name for frame in frames if frame.name not in with_lidar]
+    if held and alone:
+        parts.append(f"{len(alone)} frames without a file in "
+                     f"{' or '.join(rel(f) for f in held)} (stereo only): {_listed(alone)}")
+    for folder in held:
+        unread = [p.name for p in files[folder] if p not in used and p.stem not in with_lidar]
+        if unread:
+            parts.append(f"{len(unread)} files in {rel(folder)} that are no frame's Lidar "
+                         f"(named as no pair, or not {named(folder)}): {_listed(unread)}")
+    if parts:
+        print(f"lsn {command}: warning: --folder {str(root)!r}: {len(frames)} frames; "
+              + "; ".join(parts), file=sys.stderr, flush=True)
+
+
+def folder_frames(root: Path, cameras=(2, 3), command: str = "infer") -> list[Frame]:
     """The frames of a folder in :class:`lsn.data.StereoFolder`'s layout (Lidar optional),
     found as the dataset finds them (:func:`lsn.data.folder.find_frames`), or of a KITTI raw
-    drive (:func:`kitti_drive_frames`)."""
-    from lsn.data.folder import find_frames
+    drive (:func:`kitti_drive_frames`); what they leave out said on a line, a Lidar folder
+    none of whose files is a frame's refused (:func:`check_matched`, ``command`` the one
+    that says it)."""
+    from lsn.data.folder import POINT_SUFFIXES, find_frames
 
     if not root.is_dir():
         raise UsageError(f"--folder: {str(root)!r} is not a folder")
@@ -84,16 +148,21 @@ def folder_frames(root: Path, cameras=(2, 3)) -> list[Frame]:
         frames = kitti_drive_frames(root, cameras)
         if not frames:
             raise UsageError(f"--folder: no pairs in the KITTI drive {str(root)!r}")
-        return frames
-    if not (root / "left").is_dir() or not (root / "right").is_dir():
-        raise UsageError(f"--folder: expected {str(root)!r} to hold left/ and right/ image "
-                         f"folders, or to be a KITTI raw drive (image_{cameras[0]:02d}/data, "
-                         f"image_{cameras[1]:02d}/data)")
-    frames = [Frame(f.name, f.left, f.right, f.lidar_left or f.points, f.lidar_right,
-                    f.calibration) for f in find_frames(root)]
-    if not frames:
-        raise UsageError(f"--folder: no pairs under {str(root)!r}: expected left/NAME.png and "
-                         "right/NAME.png with the same names")
+        images = tuple(root / f"image_{c:02d}" / "data" for c in cameras)
+        lidar = {root / "velodyne_points" / "data": POINT_SUFFIXES}
+    else:
+        if not (root / "left").is_dir() or not (root / "right").is_dir():
+            raise UsageError(f"--folder: expected {str(root)!r} to hold left/ and right/ image "
+                             f"folders, or to be a KITTI raw drive (image_{cameras[0]:02d}/data, "
+                             f"image_{cameras[1]:02d}/data)")
+        frames = [Frame(f.name, f.left, f.right, f.lidar_left or f.points, f.lidar_right,
+                        f.calibration) for f in find_frames(root)]
+        if not frames:
+            raise UsageError(f"--folder: no pairs under {str(root)!r}: expected left/NAME.png "
+                             "and right/NAME.png with the same names")
+        images = (root / "left", root / "right")
+        lidar = {root / "lidar_left": (".png",), root / "points": POINT_SUFFIXES}
+    check_matched(root, frames, images, lidar, command)
     return frames
 
 
@@ -270,15 +339,13 @@ def bag_calibrations(args, found, bag=None) -> list[tuple[object, object]]:
 
 
 def read_image_arg(path: Path, what: str):
-    """``lsn.io.read_image`` with a one-line error naming the argument."""
-    import warnings
-
+    """``lsn.io.read_image`` with a one-line error naming the argument. (No
+    ``warnings.catch_warnings`` here: it is not thread-safe, and the folder reader thread's
+    would undo the main thread's capture of lsn's warnings; lsn.io quiets imageio itself.)"""
     from lsn.io import read_image
 
     try:
-        with warnings.catch_warnings():  # imageio's plugin probing warns about its plugins
-            warnings.simplefilter("ignore")
-            return read_image(path)
+        return read_image(path)
     except FileNotFoundError:
         raise UsageError(f"{what}: file {str(path)!r} does not exist") from None
     except InputError as error:  # lsn.io's own: it names the file and what it reads

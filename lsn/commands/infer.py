@@ -56,6 +56,9 @@ Outputs, one file per frame under ``--out`` (the frame's name is the left image'
     OUT/pointcloud/NAME.ply  with --pointcloud: the fused depth as coloured points, binary
                              little-endian PLY (lsn.pointcloud.write_ply): float x, y, z (m),
                              uchar red, green, blue (the left image), float confidence
+    OUT/lidar/NAME.npz       where lsn.fuse had Lidar points: each one's pixel, disparity,
+                             3D point and whether the fusion kept or dropped it (NumPy
+                             arrays: lsn.commands.outputs)
 
 ``--min-confidence C`` (0..1, default 0) writes the pixels whose confidence is below C as
 "no value": 0 in the disparity and depth PNGs (KITTI's convention), black in the preview,
@@ -79,10 +82,13 @@ as 0: each frame's line and the run's last line count those pixels.
 32FC1, a stereo_msgs/DisparityImage, the fused points as a PointCloud2 with rgb and
 confidence), each message with the frame's header: a recording's left image's stamp and
 frame_id; frames of files are stamped by their index at 10 Hz (0, 0.1 s, ...). It is put in
-place at the run's end; a bag holds the frames its run makes, so with it frames done before
-are made again.
+place at the run's end; a resumed run carries the frames done before from the bag an earlier
+run left there (not made again; those it lacks are), so the bag holds every frame once.
 
-Every file is written atomically (temporary name + rename).
+Every file is written atomically (temporary name + rename). A frame's files that an earlier
+run left under ``--out`` and this one does not write again (``depth/`` after a rerun
+without ``--calib``) are removed, said on a line: what sits there belongs together. A run
+one of whose outputs would be one of its inputs is refused before anything is written.
 
 With ``--folder`` the next frame is read and the last one written in background threads
 while the network runs; each frame's line gives its seconds and the run's frames per
@@ -98,20 +104,22 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+import os
 import sys
 import time
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
-from lsn.commands import UsageError, add_runtime_options, apply_runtime_options
+from lsn.commands import (UsageError, add_runtime_options, apply_runtime_options,
+                          said_warnings)
 from lsn.commands.frames import (Frame, LoadedFrame, add_bag_tolerances, add_rig_options,
                                  existing, folder_frames, load_frame, rig_from_args)
 from lsn.commands.model_options import (add_model_options, check_model_options,
                                         load_model_from_args)
-from lsn.commands.outputs import DEPTH_FORMATS, OutputFolder
-from lsn.errors import ConfidenceWithheld, InputError, InputWarning, size_text
+from lsn.commands.outputs import (CAMERA_INFO, DEPTH_FORMATS, OUTPUT_KINDS, OutputFolder,
+                                  output_path)
+from lsn.errors import ConfidenceWithheld, InputError, size_text
 from lsn.metrics import MAX_DEPTH
 
 NAME = "infer"
@@ -160,8 +168,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "value; a line says which when it changes)")
     parser.add_argument("--lidar", default=None,
                         help="the pair's Lidar: a scan (.bin float32 x,y,z,r, .npy N x 3|4, "
-                        ".pcd, .ply, .las/.laz; needs --calib or --rig) or a left-view "
-                        "disparity map as a KITTI 16-bit PNG (px x 256, 0 = no point)")
+                        ".txt rows x y z [r], .pcd, .ply, .las/.laz; needs --calib or --rig) or "
+                        "a left-view disparity map as a KITTI 16-bit PNG (px x 256, 0 = no "
+                        "point)")
     parser.add_argument("--lidar-right", default=None,
                         help="the right view's Lidar disparity PNG (default: projected from "
                         "the scan, or the left map forward-warped)")
@@ -329,7 +338,7 @@ def _bag_frames(args: argparse.Namespace, opened: list | None = None) -> list[Fr
                              + (" and a scan" if args.lidar else "") + " within the tolerances "
                              f"(--pair-tolerance {args.pair_tolerance} s, --scan-tolerance "
                              f"{args.scan_tolerance} s)")
-        recorded = bag_calibrations(args, found, bag=bag)
+        recorded = bag_calibrations(args, found, bag=found[0].opened)  # read through it
         frames += [Frame(f.name, None, None, calib=calib, source=functools.partial(source, f),
                          calibration=calibration, rig=rig, recording=bag,
                          stamp=f.stamps["left"])
@@ -349,8 +358,9 @@ def _rig(args: argparse.Namespace, frames: list[Frame]):
 
 
 def _check_out_bag(args: argparse.Namespace) -> None:
-    """``--out-bag``: a new .mcap file (or --overwrite), not the input bag, rosbags there,
-    a camera known for a pair."""
+    """``--out-bag``: a new .mcap file (or --overwrite; with --folder or --bag an earlier
+    run's bag, which it resumes), not the input bag, rosbags there, a camera known for a
+    pair."""
     from lsn.recordings.writer import check_writable
 
     path = Path(args.out_bag)
@@ -363,7 +373,7 @@ def _check_out_bag(args: argparse.Namespace) -> None:
         raise UsageError(f"--out-bag: not with --{'shard' if args.ray is None else 'ray'} "
                          f"(each shard would write the whole bag {args.out_bag!r} of its "
                          "frames): run without it")
-    if path.exists() and not (args.overwrite and path.is_file()):
+    if path.exists() and not (path.is_file() and (args.overwrite or args.folder or args.bag)):
         raise UsageError(f"--out-bag: {args.out_bag!r} exists: --overwrite replaces it (at the "
                          "run's end), or give another file")
     if (args.folder is None and args.bag is None and args.calib is None and args.rig is None
@@ -463,7 +473,8 @@ def _run(args: argparse.Namespace, opened: list) -> int:
                              "(--calib or --rig) to leave the rectified camera's frame")
         return loaded
 
-    out = OutputFolder(args, frames)  # a folder made with other options is refused here
+    _refuse_writing_over_inputs(args, frames, folder)
+    out = OutputFolder(args, frames, opened)  # a folder made with other options is refused here
     if args.ray is not None:
         if args.shard is not None:
             raise UsageError(f"--shard {args.shard}: not with --ray (it shards the run itself)")
@@ -536,8 +547,8 @@ def _run(args: argparse.Namespace, opened: list) -> int:
         print(f"lsn infer: stopped (Ctrl-C): {done} of {len(todo)} frames written"
               + (f" ({earlier} more were done before)" if earlier else "")
               + ("; run the same command again to go on from there" if folder else "")
-              + (" (--out-bag: the bag holds the frames written; a rerun makes it again "
-                 "whole)" if args.out_bag else ""), file=sys.stderr, flush=True)
+              + (" (--out-bag: the bag holds the frames written; a rerun adds the others)"
+                 if args.out_bag else ""), file=sys.stderr, flush=True)
         out.finish()
         return 130
     out.finish()
@@ -605,27 +616,15 @@ def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, fra
         lidar = {"lidar_left": loaded.scan, "calibration": loaded.calibration}
     else:
         lidar = {"lidar_left": loaded.lidar_left, "lidar_right": loaded.lidar_right}
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", InputWarning)
+    try:  # a likely mistake in the input: one line, naming the frame; the confidence
+        # withheld is said once before the first frame (_say_confidence)
+        with said_warnings("infer", f"frame {frame.name!r}: " if folder else "",
+                           skip=(ConfidenceWithheld,)):
             result = fuse(loaded.left, loaded.right, **lidar, model=net, scale=args.scale,
                           max_disparity=max_disparity,
                           classical=None if args.classical == "none" else args.classical,
                           bf16=args.bf16, clean_lidar=args.clean_lidar, progress=False,
                           seed=0 if args.seed is None else args.seed, return_details=True)
-        said = set()
-        for warning in caught:  # a likely mistake in the input: one line, naming the frame
-            if issubclass(warning.category, ConfidenceWithheld):
-                continue  # said once before the first frame (_say_confidence)
-            if issubclass(warning.category, InputWarning):
-                line = " ".join(str(warning.message).split())
-                if line not in said:
-                    said.add(line)
-                    print(f"lsn infer: warning: {f'frame {frame.name!r}: ' if folder else ''}"
-                          f"{line}", file=sys.stderr, flush=True)
-            else:
-                warnings.showwarning(warning.message, warning.category, warning.filename,
-                                     warning.lineno)
         if (result.lidar_contradicted or 0.0) > CONTRADICTED_WARNING:
             print(f"lsn infer: warning: {f'frame {frame.name!r}: ' if folder else ''}"
                   f"{result.lidar_contradicted:.0%} of the Lidar's points are more than 3 px "
@@ -642,12 +641,83 @@ def _fuse(loaded: LoadedFrame, net, args: argparse.Namespace, max_disparity, fra
         return None
 
 
+FRAME_FILES = {"left": "LEFT", "right": "RIGHT", "lidar": "--lidar",
+               "lidar_right": "--lidar-right", "calib": "--calib"}
+"""A :class:`Frame`'s input files, by the option that names them for a pair."""
+
+
+def _frame_outputs(args: argparse.Namespace, name: str) -> list[Path]:
+    """Every file a run may write for the frame ``name`` under ``--out``, ``disparity/``
+    first: each kind of :data:`lsn.commands.outputs.OUTPUT_KINDS`
+    (:func:`lsn.commands.outputs.output_path`) and the frame's own
+    ``camera_info/NAME.yaml``."""
+    out = Path(args.out)
+    return ([output_path(out, kind, name, args) for kind in OUTPUT_KINDS]
+            + [out / "camera_info" / f"{name}.yaml"])
+
+
+def _refuse_writing_over_inputs(args: argparse.Namespace, frames: list[Frame],
+                                folder: bool) -> None:
+    """Before anything is written: refuse (one line) a run any of whose outputs under
+    ``--out`` (every frame's, by its name alone or under its recording's, ``RECORDING/NAME``;
+    the manifest, camera_info.yaml) is one of its input files (a frame's images, Lidar,
+    calibration; --rig, --checkpoint...: the same file by any path or link, by device and
+    inode), which writing would destroy (``--out-bag``: :func:`_check_out_bag`)."""
+    from lsn.commands.frames import recording_name
+    from lsn.commands.manifest import MANIFEST, PATH_OPTIONS
+
+    inputs: dict[tuple[int, int], str] = {}
+
+    def add(path, what: str) -> None:
+        if path is not None and Path(path).is_file():
+            stat = Path(path).stat()
+            inputs.setdefault((stat.st_dev, stat.st_ino), f"{what} {str(path)!r}")
+
+    for frame in frames:
+        for field, option in FRAME_FILES.items():
+            add(getattr(frame, field), f"the {field.replace('_', ' ')} of frame {frame.name!r}"
+                if folder else option)
+    for dest in PATH_OPTIONS:
+        value = getattr(args, dest, None)
+        for path in value if isinstance(value, list) else [value]:
+            add(path, "--" + dest.replace("_", "-"))
+    out = Path(args.out)
+    names = [frame.name for frame in frames] + [
+        f"{recording_name(frame.recording)}/{frame.name}" for frame in frames
+        if frame.recording is not None]
+    outputs = [out / MANIFEST, out / CAMERA_INFO] + [
+        path for name in names for path in _frame_outputs(args, name)]
+    by_folder: dict[Path, list[Path]] = {}
+    for path in outputs:
+        by_folder.setdefault(path.parent, []).append(path)
+    for parent, paths in by_folder.items():  # a folder listed once, its outputs there stat'ed
+        there = set(os.listdir(parent)) if parent.is_dir() else set()
+        for path in (path for path in paths if path.name in there and path.exists()):
+            stat = path.stat()
+            what = inputs.get((stat.st_dev, stat.st_ino))
+            if what is not None:
+                raise UsageError(f"--out {args.out!r}: expected a folder where no output is "
+                                 f"an input, got one whose {path.relative_to(out).as_posix()} "
+                                 f"is {what} (writing it would destroy it): give another --out")
+
+
 def _write(out: OutputFolder, frame: Frame, loaded: LoadedFrame, result,
            args: argparse.Namespace, where: str, begin: float, started: float, done: int) -> int:
     """Write one frame's outputs (and its messages into the --out-bag bag) and print its line
     (in the writer thread); return its pixels with a depth beyond the depth format's range,
-    written as 0."""
+    written as 0. The frame's files an earlier run left under ``--out`` are removed first
+    (``disparity/`` first: the frame is not whole until this run's is written): those this
+    run does not write (depth/ after a run with --calib, into a rerun without) would not
+    belong with its disparity; a line names them."""
+    earlier = [path for path in _frame_outputs(args, frame.name) if path.is_file()]
+    for path in earlier:
+        path.unlink()
     written = out.write(frame, loaded, result)
+    gone = [path.relative_to(out.path).as_posix() for path in earlier if not path.is_file()]
+    if gone:
+        print(f"lsn infer: {frame.name}: removed {', '.join(gone)}: an earlier run's, which "
+              "this run does not write (they would not belong with its disparity)",
+              flush=True)
     now = time.perf_counter()
     print(f"{where} {frame.name}: {size_text(*loaded.left.shape[:2])}, "
           f"{loaded.lidar_points} Lidar points"

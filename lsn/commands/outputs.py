@@ -1,11 +1,29 @@
 """What ``lsn infer`` writes for a frame (see :mod:`lsn.commands.infer` for the layout), each
 file atomically, whether a frame's outputs are complete (to resume a run), and the output
 folder of a run (:class:`OutputFolder`: its manifest, camera_info.yaml, the ``--out-bag``
-bag)."""
+bag, which a resumed run carries the frames done before into: :meth:`OutputFolder.undone`).
+
+``lidar/NAME.npz``, where lsn.fuse had Lidar points (:class:`lsn.pipeline.fusion.FuseResult`'s
+``lidar_left``, ``kept_left``): the points as the fusion saw them in the left view, and
+whether it kept each, as NumPy arrays (``np.load``; :func:`read_lidar_points` gives them
+back exactly as written), one row a point, in row-major pixel order::
+
+    pixels     (N, 2) int32    (u, v): the column and row of the point's pixel, px of the
+                               input's size (as disparity/)
+    disparity  (N,) float32    px, the Lidar's disparity there
+    kept       (N,) bool       kept by lsn.fuse's Verify test against the network's
+                               prediction (|D - D_lidar| within the model's filter); False:
+                               dropped
+    points     (N, 3) float32  where the camera is known: m, in the rectified left camera's
+                               frame (x right, y down, z forward; Z = f B / (D + doffs),
+                               X = (u - cx) Z / f, Y = (v - cy) Z / f), NaN where
+                               D + doffs <= 0
+"""
 
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -67,6 +85,67 @@ class CloudOptions:
     frame: str = "rectified"
 
 
+LIDAR_ARRAYS = ("pixels", "disparity", "kept", "points")
+"""The arrays of ``lidar/NAME.npz`` (see the module), ``points`` only where the camera is
+known."""
+
+
+def lidar_points(lidar_left, kept_left, camera=None, principal=None) -> dict:
+    """The arrays of ``lidar/NAME.npz`` (see the module) of lsn.fuse's Lidar in the left view,
+    ``lidar_left`` (H, W) px (0 = no point), and its Verify test's ``kept_left`` (H, W) bool;
+    ``points`` with ``camera`` ``(focal px, baseline m, doffs px)`` and ``principal``
+    ``(cx, cy)`` px (:func:`lsn.pointcloud.disparity_to_camera_points`'s geometry)."""
+    import numpy as np
+
+    from lsn.pointcloud import disparity_to_camera_points
+
+    lidar = np.asarray(lidar_left, np.float32)
+    rows, cols = np.nonzero(lidar > 0)
+    arrays = {"pixels": np.stack([cols, rows], axis=1).astype(np.int32),
+              "disparity": lidar[rows, cols], "kept": np.asarray(kept_left, bool)[rows, cols]}
+    if camera is not None:
+        focal, baseline, doffs = camera
+        xyz, has_depth = disparity_to_camera_points(lidar, focal, baseline, *principal, doffs,
+                                                    max_depth=None, return_mask=True)
+        points = np.full((len(rows), 3), np.nan, np.float32)
+        points[has_depth[rows, cols]] = xyz  # both in row-major pixel order
+        arrays["points"] = points
+    return arrays
+
+
+def write_lidar_points(path: Path, arrays: dict) -> None:
+    """Write :func:`lidar_points`' ``arrays`` as ``path`` (an ``.npz``), atomically."""
+    import io
+
+    import numpy as np
+
+    from lsn.files import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def read_lidar_points(path: Path) -> dict:
+    """The arrays of a ``lidar/NAME.npz`` (see the module), as they were written; an
+    InputError naming the file where it is not one."""
+    import numpy as np
+
+    from lsn.errors import InputError
+
+    try:
+        with np.load(path) as stored:
+            arrays = {name: stored[name] for name in stored.files}
+    except (OSError, ValueError) as error:
+        raise InputError(f"{str(path)!r}: expected lsn infer's lidar/ arrays (.npz), got "
+                         f"{type(error).__name__}: {error}") from None
+    missing = [name for name in LIDAR_ARRAYS[:3] if name not in arrays]
+    if missing or set(arrays) - set(LIDAR_ARRAYS):
+        raise InputError(f"{str(path)!r}: expected the arrays {', '.join(LIDAR_ARRAYS)} "
+                         f"(points optional), got {', '.join(sorted(arrays)) or 'none'}")
+    return arrays
+
+
 @dataclass
 class Written:
     """What :func:`write_outputs` wrote: ``{kind: path}``, and the pixels with a depth beyond
@@ -81,7 +160,7 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
                   confidence=None, min_confidence: float = 0.0,
                   cloud: CloudOptions | None = None, ply: bool = True,
                   depth_format: str = "kitti", image=None, camera_info=None,
-                  bag=None) -> Written:
+                  bag=None, lidar: dict | None = None) -> Written:
     """Write the outputs of one frame (see the module); return what was written
     (:class:`Written`).
 
@@ -102,6 +181,7 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
             (:class:`lsn.recordings.writer.RectifiedCamera`), for ``bag``.
         bag: ``(lsn.recordings.writer.BagWriter, stamp ns)``: the frame is written into
             the bag too (needs ``camera``, ``cloud``, ``image`` and ``camera_info``), or None.
+        lidar: the arrays of ``lidar/NAME.npz`` (:func:`lidar_points`), or None: none.
     """
     import numpy as np
     import torch
@@ -178,13 +258,26 @@ def write_outputs(out: Path, name: str, disparity, camera, max_disparity=None, *
         writer.write_frame(stamp, camera_info, image=rect, depth=depth, disparity=d,
                            focal=focal, baseline=baseline, doffs=doffs, confidence=c,
                            points=points, colors=colors, point_confidence=point_confidence)
+    if lidar is not None:
+        paths["lidar"] = out / "lidar" / f"{name}.npz"
+        write_lidar_points(paths["lidar"], lidar)
     paths["disparity"] = out / "disparity" / f"{name}.png"  # last: it marks the frame whole
     write_disparity_png(paths["disparity"], d)
     return Written(paths, too_deep)
 
 
-OUTPUT_KINDS = ("disparity", "depth", "depth_sigma", "confidence", "color", "rect", "pointcloud")
+OUTPUT_KINDS = ("disparity", "depth", "depth_sigma", "confidence", "color", "rect", "pointcloud",
+                "lidar")
 """The folders of a frame's outputs under ``--out``."""
+
+
+def output_path(out: Path, kind: str, name: str, args: argparse.Namespace) -> Path:
+    """The file of frame ``name``'s output ``kind`` (of :data:`OUTPUT_KINDS`) under ``out``:
+    ``KIND/NAME.png``, but ``depth/`` and ``depth_sigma/`` in ``--depth-format``'s suffix,
+    ``pointcloud/NAME.ply`` and ``lidar/NAME.npz``."""
+    depth = DEPTH_FORMATS[args.depth_format].suffix
+    suffix = {"depth": depth, "depth_sigma": depth, "pointcloud": ".ply", "lidar": ".npz"}
+    return out / kind / f"{name}{suffix.get(kind, '.png')}"
 
 
 def outputs_complete(out: Path, frame: Frame, args: argparse.Namespace) -> bool:
@@ -193,17 +286,16 @@ def outputs_complete(out: Path, frame: Frame, args: argparse.Namespace) -> bool:
     image, depth (in ``--depth-format``'s file) where the camera is known (a calibration,
     the recording's, --rig or --focal), the point cloud with --pointcloud. The confidence
     and the depth's sigma are written where lsn.fuse gives a confidence (it withholds it
-    outside the settings where it was measured) and before the disparity, which
-    :func:`write_outputs` writes last: a frame whose disparity exists has them all."""
-    suffix = {"depth": DEPTH_FORMATS[args.depth_format].suffix, "pointcloud": ".ply"}
+    outside the settings where it was measured), ``lidar/`` where it had Lidar points (an
+    empty scan has none), each before the disparity, which :func:`write_outputs` writes
+    last: a frame whose disparity exists has them all."""
     kinds = ["disparity", "color", "rect"]
     if (frame.calib is not None or frame.calibration is not None or frame.rig is not None
             or args.focal is not None or getattr(args, "rig", None)):
         kinds.append("depth")
     if args.pointcloud:
         kinds.append("pointcloud")
-    return all((out / kind / f"{frame.name}{suffix.get(kind, '.png')}").is_file()
-               for kind in kinds)
+    return all(output_path(out, kind, frame.name, args).is_file() for kind in kinds)
 
 
 def rectified_camera(loaded) -> object:
@@ -236,12 +328,15 @@ class OutputFolder:
     becomes ``RECORDING/NAME`` here (:func:`lsn.commands.frames.recording_name`), its outputs
     in a subfolder per recording. In the bag each is stamped with its left image's header
     stamp where it comes from a bag (:attr:`Frame.stamp`, ns), else with its index at 10 Hz
-    (:data:`FILE_PERIOD`).
+    (:data:`FILE_PERIOD`), under the first recording's left image ``frame_id`` (read through
+    ``bags``: the :class:`lsn.recordings.bag.OpenBag` of each ``--bag``, in the run's order,
+    the one its frames read from) or :data:`FILE_FRAME_ID`.
     """
 
-    def __init__(self, args: argparse.Namespace, frames: list[Frame]) -> None:
+    def __init__(self, args: argparse.Namespace, frames: list[Frame], bags: list = ()) -> None:
         self.path = Path(args.out)
         self.args = args
+        self.bags = list(bags)
         self.depth_format = DEPTH_FORMATS[args.depth_format]
         self.manifest = Manifest(self.path, args)
         self.manifest.check(has_outputs=any(
@@ -254,6 +349,9 @@ class OutputFolder:
         self.stamps = {frame.name: i * FILE_PERIOD if frame.stamp is None else frame.stamp
                        for i, frame in enumerate(frames)}
         self.bag = None
+        self.carried: set[int] = set()
+        """The stamps (ns) of the frames the --out-bag bag there holds and this run does not
+        make again (:meth:`undone`): carried into the new bag."""
         self._camera: str | None = None  # the text of camera_info.yaml, once read or written
 
     def temporary_folders(self) -> list[Path]:
@@ -265,17 +363,64 @@ class OutputFolder:
 
     def undone(self, frames: list[Frame]) -> list[Frame]:
         """The frames to make (the others' outputs are all there, made with this run's
-        options: the manifest says so), said on a line; with ``--out-bag`` all of them."""
+        options: the manifest says so), said on a line; with ``--out-bag`` those too whose
+        messages the bag at its file lacks (:meth:`_resume_bag`)."""
         todo = [f for f in frames if not outputs_complete(self.path, f, self.args)]
+        if self.args.out_bag:
+            todo = self._resume_bag(frames, todo)
         done = len(frames) - len(todo)
-        if done and self.args.out_bag:
-            print(f"lsn infer: --out-bag: the {done} of {len(frames)} frames done before are "
-                  "made again (a bag holds the frames its run makes)", flush=True)
-            return frames
         if done:
             print(f"lsn infer: {done} of {len(frames)} frames already have all their outputs "
                   f"under {str(self.path)!r}: skipped (--overwrite to redo them)", flush=True)
         return todo
+
+    def _resume_bag(self, frames: list[Frame], todo: list[Frame]) -> list[Frame]:
+        """``--out-bag`` of a resumed run: the bag at its file (an earlier run's into this
+        folder, :class:`lsn.recordings.writer.EarlierBag`) must hold only frames of this run,
+        each done before as its ``rect/`` image: those of the frames done (``frames`` not in
+        ``todo``) are carried into the new bag (:attr:`carried`), the frames done that it
+        lacks are made again, said on a line; return the frames to make. A frame sharing its
+        stamp with another of the run's (two recordings' at one time) is made again."""
+        import numpy as np
+
+        from lsn.errors import InputError
+        from lsn.io import read_raw_image
+        from lsn.recordings.writer import EarlierBag
+
+        path = Path(self.args.out_bag)
+        making = {id(frame) for frame in todo}
+        frames_at = Counter(self.stamps.values())  # how many of the run's frames a stamp has
+        done = {self.stamps[f.name]: f.name for f in frames
+                if id(f) not in making and frames_at[self.stamps[f.name]] == 1}
+        if path.is_file():
+            try:
+                with EarlierBag(path) as earlier:
+                    held: Counter = Counter()
+                    for stamp, image in earlier.images():
+                        held[stamp] += 1
+                        if held[stamp] > frames_at[stamp]:
+                            raise InputError(f"{str(path)!r} is not this run's earlier bag: it "
+                                             f"holds {held[stamp]} frames at stamp {stamp} ns, "
+                                             f"this run makes {frames_at[stamp]}")
+                        name = done.get(stamp)
+                        if name is None:  # made again: its messages are left out
+                            continue
+                        if not np.array_equal(image, read_raw_image(
+                                self.path / "rect" / f"{name}.png")):
+                            raise InputError(f"{str(path)!r} is not this run's earlier bag: its "
+                                             f"image at stamp {stamp} ns is not frame "
+                                             f"{name!r}'s rect/{name}.png")
+                        self.carried.add(stamp)
+            except InputError as error:
+                raise UsageError(f"--out-bag: {error}; --overwrite replaces it (making every "
+                                 "frame again), or give another file") from None
+        again = {id(f) for f in frames if id(f) not in making
+                 and self.stamps[f.name] not in self.carried}
+        if again:
+            print(f"lsn infer: --out-bag: {len(again)} of the {len(frames) - len(todo)} frames "
+                  f"done before are not in {str(path)!r}: made again", flush=True)
+        making |= again
+        return [frame for frame in frames if id(frame) in making]
 
     def begin(self, net) -> None:
         """At the run's first frame: write the manifest with the network's digest (refusing
@@ -284,12 +429,15 @@ class OutputFolder:
 
         self.manifest.write(network_digest(net))
         if self.args.out_bag:
-            from lsn.recordings.writer import BagWriter, header_frame_id, remove_stale_bags
+            from lsn.recordings.writer import (BagWriter, EarlierBag, header_frame_id,
+                                               remove_stale_bags)
 
             remove_stale_bags(self.args.out_bag)
-            frame_id = (FILE_FRAME_ID if self.args.bag is None else
-                        header_frame_id(self.args.bag[0], self.args.left_topic))
-            self.bag = BagWriter(self.args.out_bag, frame_id)
+            frame_id = (FILE_FRAME_ID if self.args.bag is None else header_frame_id(
+                self.bags[0] if self.bags else self.args.bag[0], self.args.left_topic))
+            earlier = (EarlierBag(self.args.out_bag).messages(self.carried) if self.carried
+                       else ())
+            self.bag = BagWriter(self.args.out_bag, frame_id, earlier)
 
     def _camera_info(self, name: str, camera) -> None:
         """``OUT/camera_info.yaml``: written by the run's first frame with a camera where
@@ -309,7 +457,8 @@ class OutputFolder:
 
     def write(self, frame: Frame, loaded, result) -> Written:
         """Write one fused frame (a :class:`lsn.commands.frames.LoadedFrame` and its
-        :class:`lsn.pipeline.fusion.FuseResult`): files, camera_info, the bag's messages."""
+        :class:`lsn.pipeline.fusion.FuseResult`): files (``lidar/`` where it had Lidar
+        points), camera_info, the bag's messages."""
         args = self.args
         camera = rectified_camera(loaded)
         if camera is not None:
@@ -324,7 +473,10 @@ class OutputFolder:
                              ply=args.pointcloud, depth_format=args.depth_format,
                              image=loaded.left, camera_info=camera,
                              bag=None if self.bag is None else (self.bag,
-                                                                self.stamps[frame.name]))
+                                                                self.stamps[frame.name]),
+                             lidar=None if result.lidar_left is None else lidar_points(
+                                 result.lidar_left, result.kept_left, loaded.camera,
+                                 loaded.principal))
 
     def finish(self) -> None:
         """At the run's end: put the bag in place, said on a line."""

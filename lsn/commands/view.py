@@ -1,14 +1,17 @@
 """``lsn view``: an ``lsn infer`` output folder in Rerun (``rerun-sdk``, ``pip install
-'lsn[view]'``): each frame's rectified image, depth, confidence, fused point cloud and
-disparity preview (:mod:`lsn.viewer.rerun_log`'s entities), on a timeline.
+'lsn[view]'``): each frame's rectified image, depth, confidence, the Lidar points lsn.fuse
+kept and dropped, fused point cloud and disparity preview (:mod:`lsn.viewer.rerun_log`'s
+entities), on a timeline.
 
 The frames are those whose ``disparity/NAME.png`` exists (written last: the frame is whole),
 each with what the folder holds of it (:mod:`lsn.commands.infer`'s layout): ``rect/NAME.png``,
 ``depth/NAME.*`` in the folder's ``--depth-format`` (``lsn-run.json`` says which; KITTI's
 where it has none), with the pinhole of ``camera_info/NAME.yaml`` or ``camera_info.yaml``
 (Rerun back-projects the depth through it), ``confidence/NAME.png`` (absent where lsn.fuse
-withheld it), ``pointcloud/NAME.ply`` (with ``--pointcloud``; in ``--points-frame``'s frame)
-and ``color/NAME.png``. A recording's frames (``--bag``: named by the left image's stamp in
+withheld it), ``lidar/NAME.npz`` (where it had Lidar points: each point's pixel, kept or
+dropped, and its 3D point where the camera is known; :mod:`lsn.commands.outputs`),
+``pointcloud/NAME.ply`` (with ``--pointcloud``; in ``--points-frame``'s frame) and
+``color/NAME.png``. A recording's frames (``--bag``: named by the left image's stamp in
 ns) are ordered and timed by their stamp (the ``stamp`` timeline), all frames by their
 index (``frame``; files: their names' order). A folder of several recordings (frames named
 ``RECORDING/NAME``) shows each as a space of its own, ``RECORDING/world/...``.
@@ -29,11 +32,11 @@ import numpy as np
 
 from lsn.commands import UsageError
 from lsn.commands.manifest import MANIFEST
-from lsn.commands.outputs import CAMERA_INFO, DEPTH_FORMATS
+from lsn.commands.outputs import CAMERA_INFO, DEPTH_FORMATS, read_lidar_points
 
 NAME = "view"
-HELP = ("show an lsn infer output folder in Rerun: images, depth, confidence and point cloud "
-        "on a timeline")
+HELP = ("show an lsn infer output folder in Rerun: images, depth, confidence, Lidar points "
+        "and point cloud on a timeline")
 EXAMPLE = """lsn view out/
 lsn view out/ --save view.rrd --frames 20   # headless: rerun view.rrd elsewhere"""
 
@@ -123,7 +126,7 @@ def read_frames(out: Path, names: list[tuple[str, int | None]], options: dict) -
         own = out / "camera_info" / f"{name}.yaml"
         frame.K, frame.size = read_camera(own) if own.is_file() else (shared or (None, None))
         paths = {kind: out / kind / f"{name}{ext}" for kind, ext in (
-            ("rect", ".png"), ("depth", suffix), ("confidence", ".png"),
+            ("rect", ".png"), ("depth", suffix), ("confidence", ".png"), ("lidar", ".npz"),
             ("pointcloud", ".ply"), ("color", ".png"))}
         if paths["rect"].is_file():
             frame.image = to_uint8(read_raw_image(paths["rect"]), "rect")
@@ -131,6 +134,8 @@ def read_frames(out: Path, names: list[tuple[str, int | None]], options: dict) -
             frame.depth = read_depth(paths["depth"], depth_format)
         if paths["confidence"].is_file():
             frame.confidence = read_confidence_png(paths["confidence"])
+        if paths["lidar"].is_file():
+            frame.lidar = read_lidar_points(paths["lidar"])
         if paths["pointcloud"].is_file():
             cloud = read_ply(paths["pointcloud"])
             frame.points, frame.colors = cloud["points"], cloud["colors"]
@@ -159,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     if not options:
         print(f"lsn view: {str(out)!r} has no {MANIFEST}: depth/ read as KITTI's m x 256 PNGs",
               flush=True)
-    parts = [kind for kind in ("rect", "depth", "confidence", "pointcloud", "color")
+    parts = [kind for kind in ("rect", "depth", "confidence", "lidar", "pointcloud", "color")
              if (out / kind).is_dir()]
     count = log_frames(read_frames(out, names, options), args.save)
     print(f"lsn view: {count} frames of {str(out)!r} ({', '.join(parts) or 'disparity only'}"

@@ -5,7 +5,7 @@ Layout (one file name stem per frame, shared by all folders)::
     root/left/000000.png        rectified left images (.png, .jpg, ...)
     root/right/000000.png       rectified right images
     root/lidar_left/000000.png  Lidar disparity, KITTI 16-bit PNG (px x 256, 0 = none), or
-    root/points/000000.bin      Lidar points: KITTI .bin (float32 x 4) or .npy (N x 3 | 4),
+    root/points/000000.bin      Lidar points: KITTI .bin (float32 x 4), .npy (N x 3 | 4), .txt,
                                 projected with the calibration
     root/lidar_right/000000.png optional; without it the right map is the left one
                                 forward-warped (z-buffer), or the points projected with P_right
@@ -39,11 +39,13 @@ from lsn.config.registries import DATASETS
 PathLike = str | os.PathLike
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".ppm", ".bmp", ".tif", ".tiff")
-POINT_SUFFIXES = (".bin", ".npy", ".pcd", ".ply", ".las", ".laz")
-"""Lidar point files :func:`lsn.io.read_points` reads: KITTI's float32 x 4 ``.bin``, ``.npy``."""
+POINT_SUFFIXES = (".bin", ".npy", ".txt", ".pcd", ".ply", ".las", ".laz")
+"""Lidar point files :func:`lsn.io.read_points` reads: KITTI's float32 x 4 ``.bin``, ``.npy``,
+text rows (KITTI raw's ``.txt`` scans), the formats of :mod:`lsn.lidar_files`."""
 
 
-def _find(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path | None:
+def find_file(folder: Path, stem: str, suffixes: tuple[str, ...]) -> Path | None:
+    """``folder/STEM.SUFFIX`` for the first of ``suffixes`` that is a file, else None."""
     return next((folder / f"{stem}{s}" for s in suffixes if (folder / f"{stem}{s}").is_file()),
                 None)
 
@@ -82,21 +84,21 @@ def find_frames(root: PathLike, lidar: Literal["auto", "disparity", "points", "n
                    if p.suffix.lower() in IMAGE_SUFFIXES) if (root / "left").is_dir() else []
     frames = []
     for stem in stems:
-        right = _find(root / "right", stem, IMAGE_SUFFIXES)
+        right = find_file(root / "right", stem, IMAGE_SUFFIXES)
         if right is None:
             continue
-        lidar_left = _find(root / "lidar_left", stem, (".png",))
-        points = _find(root / "points", stem, POINT_SUFFIXES)
+        lidar_left = find_file(root / "lidar_left", stem, (".png",))
+        points = find_file(root / "points", stem, POINT_SUFFIXES)
         if lidar in ("points", "none") or (lidar == "auto" and lidar_left is None):
             lidar_left = None
         if lidar in ("disparity", "none") or lidar_left is not None:
             points = None
-        calib = _find(root / "calib", stem, (".txt",)) or (
+        calib = find_file(root / "calib", stem, (".txt",)) or (
             shared_calib if shared_calib.is_file() else None)
         frames.append(FolderFrame(
-            stem, _find(root / "left", stem, IMAGE_SUFFIXES), right, lidar_left,
-            _find(root / "lidar_right", stem, (".png",)) if lidar_left else None,
-            points, _find(root / "gt_left", stem, (".png", ".pfm")), calib))
+            stem, find_file(root / "left", stem, IMAGE_SUFFIXES), right, lidar_left,
+            find_file(root / "lidar_right", stem, (".png",)) if lidar_left else None,
+            points, find_file(root / "gt_left", stem, (".png", ".pfm")), calib))
     return frames
 
 

@@ -79,7 +79,7 @@ def _read_gt(path: Path | None):
 class _PointDataset(StereoDataset):
     """Shared loading of :class:`PointFrame` records."""
 
-    def __init__(self, *, cameras: Sequence[int], lines: int, horizontal_step: int,
+    def __init__(self, *, cameras: tuple[int, int], lines: int, horizontal_step: int,
                  transform: Transform | None):
         super().__init__(transform)
         if not 0 <= int(lines) <= KITTI_LINES:
@@ -157,7 +157,7 @@ class KittiRaw(_PointDataset):
     """
 
     def __init__(self, root: PathLike, *, drives: Sequence[str] | None = None,
-                 cameras: Sequence[int] = (2, 3), lines: int = KITTI_LINES,
+                 cameras: tuple[int, int] = (2, 3), lines: int = KITTI_LINES,
                  horizontal_step: int = 1, transform: Transform | None = None):
         super().__init__(cameras=cameras, lines=lines, horizontal_step=horizontal_step,
                          transform=transform)
@@ -205,7 +205,7 @@ class KittiOdometry(_PointDataset):
     """
 
     def __init__(self, root: PathLike, *, sequences: Iterable[int | str] | None = None,
-                 exclude: Iterable[int | str] = (), cameras: Sequence[int] = (2, 3),
+                 exclude: Iterable[int | str] = (), cameras: tuple[int, int] = (2, 3),
                  lines: int = KITTI_LINES, horizontal_step: int = 1,
                  transform: Transform | None = None):
         super().__init__(cameras=cameras, lines=lines, horizontal_step=horizontal_step,
@@ -253,7 +253,7 @@ class KittiObject(_PointDataset):
     """
 
     def __init__(self, root: PathLike, split: str = "training", *,
-                 cameras: Sequence[int] = (2, 3), lines: int = KITTI_LINES,
+                 cameras: tuple[int, int] = (2, 3), lines: int = KITTI_LINES,
                  horizontal_step: int = 1, transform: Transform | None = None):
         super().__init__(cameras=cameras, lines=lines, horizontal_step=horizontal_step,
                          transform=transform)
@@ -349,7 +349,7 @@ class Kitti2015(_StereoPairs):
 
     def __init__(self, root: PathLike, split: str = "training", *,
                  ids: Iterable[int | str] | None = None, frame: int = 10,
-                 cameras: Sequence[int] = (2, 3), transform: Transform | None = None):
+                 cameras: tuple[int, int] = (2, 3), transform: Transform | None = None):
         super().__init__(transform)
         _check_frame(frame)
         self.base = Path(root) / split
@@ -492,7 +492,7 @@ class Kitti141(_PointDataset):
 
     def __init__(self, raw_root: PathLike, stereo_root: PathLike,
                  pairs: Sequence[tuple[str, int | str]] | PathLike, *,
-                 cameras: Sequence[int] = (2, 3), lines: int = KITTI_LINES,
+                 cameras: tuple[int, int] = (2, 3), lines: int = KITTI_LINES,
                  horizontal_step: int = 1, transform: Transform | None = None):
         super().__init__(cameras=cameras, lines=lines, horizontal_step=horizontal_step,
                          transform=transform)
@@ -570,7 +570,7 @@ class Kitti2015Scans(_PointDataset):
     """
 
     def __init__(self, root: PathLike, *, ids: Iterable[int | str] | None = None,
-                 drives: Sequence[str] | None = None, cameras: Sequence[int] = (2, 3),
+                 drives: Sequence[str] | None = None, cameras: tuple[int, int] = (2, 3),
                  lines: int = KITTI_LINES, horizontal_step: int = 1,
                  transform: Transform | None = None):
         super().__init__(cameras=cameras, lines=lines, horizontal_step=horizontal_step,
@@ -666,7 +666,7 @@ class KittiDepthCompletion(StereoDataset):
 
     def __init__(self, depth_root: PathLike, raw_root: PathLike, split: str = "train", *,
                  annotated_root: PathLike | None = None, drives: Sequence[str] | None = None,
-                 cameras: Sequence[int] = (2, 3), transform: Transform | None = None):
+                 cameras: tuple[int, int] = (2, 3), transform: Transform | None = None):
         super().__init__(transform)
         depth_base = Path(depth_root) / split
         gt_base = Path(annotated_root if annotated_root is not None else depth_root) / split

@@ -21,16 +21,20 @@ by, and resumes by).
 
 The bag is opened once (:class:`OpenBag`): the reader that paired the stamps stays open and
 every frame of :func:`bag_frames` reads its messages from it (seeking to their bag time), so a
-process opens and indexes each bag once; :meth:`OpenBag.close` closes it.
+process opens and indexes each bag once; :meth:`OpenBag.close` closes it. What else reads the
+bag (its calibration, :func:`lsn.recordings.calibration.read_recorded_calibration`; the
+left image's ``frame_id``, :func:`lsn.recordings.writer.header_frame_id`) is given that
+:class:`OpenBag` and reads through its reader (:func:`reading`).
 """
 
 from __future__ import annotations
 
 import os
 import threading
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, Iterator, NamedTuple
 
 import numpy as np
 
@@ -178,6 +182,19 @@ class OpenBag:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@contextmanager
+def reading(bag: str | os.PathLike | OpenBag) -> Iterator[Any]:
+    """The open ``rosbags.highlevel.AnyReader`` of ``bag``: an :class:`OpenBag`'s own, used
+    holding its lock and left open, or that of a path, opened here and closed after."""
+    opened = bag if isinstance(bag, OpenBag) else OpenBag(bag)
+    try:
+        with opened.lock:
+            yield opened.reader()
+    finally:
+        if opened is not bag:
+            opened.close()
 
 
 def _stamp(raw: bytes | memoryview, ros2: bool, bag_time: int) -> int:

@@ -30,13 +30,16 @@ compared without a leading ``/`` (ROS 1's ``/velodyne`` is ``velodyne``), as tf2
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lsn.errors import InputError
+
+if TYPE_CHECKING:
+    from lsn.recordings.bag import OpenBag
 
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 TF_TOPICS = ("/tf_static", "/tf")
@@ -352,23 +355,26 @@ def first_message(reader: Any, topic: str) -> Any:
     raise InputError(f"bag: topic {topic!r} has no message")
 
 
-def read_recorded_calibration(path: str | Path, left: str, right: str, lidar: str | None = None,
-                              *, left_info: str | None = None, right_info: str | None = None,
+def read_recorded_calibration(bag: str | os.PathLike | OpenBag, left: str, right: str,
+                              lidar: str | None = None, *, left_info: str | None = None,
+                              right_info: str | None = None,
                               cameras: bool = True) -> RecordedCalibration:
-    """The calibration in the bag at ``path`` (see the module) for the image topics ``left``,
-    ``right`` and the PointCloud2 topic ``lidar``: the CameraInfo on ``left_info`` /
-    ``right_info`` (None: beside the image topics, :func:`camera_info_topic`; a topic given
-    must hold CameraInfo, one looked for may be absent; ``cameras`` False: none read, the
-    cameras' calibration is known) and the tf tree."""
-    from lsn.recordings.bag import _rosbags
+    """The calibration in ``bag`` (see the module) for the image topics ``left``, ``right``
+    and the PointCloud2 topic ``lidar``: the CameraInfo on ``left_info`` / ``right_info``
+    (None: beside the image topics, :func:`camera_info_topic`; a topic given must hold
+    CameraInfo, one looked for may be absent; ``cameras`` False: none read, the cameras'
+    calibration is known) and the tf tree. ``bag``: the :class:`lsn.recordings.bag.OpenBag`
+    its frames read from (read through its reader: the bag is not opened again), or a
+    path (opened for this, then closed)."""
+    from lsn.recordings.bag import reading
 
-    AnyReader = _rosbags()
     try:
-        with AnyReader([Path(path)]) as reader:
+        with reading(bag) as reader:
             return _read(reader, left, right, lidar, (left_info, right_info), cameras)
     except InputError:
         raise
     except Exception as error:  # rosbags' own, for a message its definition does not read
+        path = getattr(bag, "path", bag)
         raise InputError(f"bag: cannot read the calibration in {str(path)!r} "
                          f"({type(error).__name__}: {error})") from None
 

@@ -27,6 +27,12 @@ beside the file, whose mcap is renamed into place when the writer is closed: a r
 sees half a bag; a killed run's temporary folder is removed by the next run writing that
 file (:func:`remove_stale_bags`).
 
+A resumed run keeps the frames of the bag an earlier run left at its file (:class:`EarlierBag`
+reads it): :class:`BagWriter` carries the messages of those frames into the new bag as they
+are (``earlier``: their serialised bytes, each written among the new frames by its time),
+so the bag holds every frame once without the earlier ones being made again; the new bag
+replaces the earlier one only when it is whole.
+
 :func:`write_camera_info` writes :class:`RectifiedCamera` as ROS's camera_info YAML (what
 ``camera_calibration`` writes and ``camera_info_manager`` reads).
 """
@@ -37,16 +43,27 @@ import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Iterable, Iterator
 
 import numpy as np
 
 from lsn.errors import InputError
 
+if TYPE_CHECKING:
+    from lsn.recordings.bag import OpenBag
+
 TOPICS = {"image": "/lsn/image_rect", "camera_info": "/lsn/camera_info", "depth": "/lsn/depth",
           "disparity": "/lsn/disparity", "confidence": "/lsn/confidence",
           "points": "/lsn/points"}
 """The output bag's topics."""
+
+MSGTYPES = {"image": "sensor_msgs/msg/Image", "camera_info": "sensor_msgs/msg/CameraInfo",
+            "depth": "sensor_msgs/msg/Image", "disparity": "stereo_msgs/msg/DisparityImage",
+            "confidence": "sensor_msgs/msg/Image", "points": "sensor_msgs/msg/PointCloud2"}
+"""The message type on each of :data:`TOPICS`."""
+
+Message = tuple[str, str, int, bytes]
+"""A serialised message of a bag: ``(topic, msgtype, bag time ns, CDR bytes)``."""
 
 NO_DISPARITY = -1.0
 """px: a pixel without a disparity in the DisparityImage (below its ``min_disparity``, 0)."""
@@ -111,13 +128,14 @@ def write_camera_info(path: str | os.PathLike, camera: RectifiedCamera) -> None:
     atomic_write_bytes(path, camera.yaml().encode())
 
 
-def header_frame_id(bag: str | os.PathLike, topic: str) -> str:
-    """The ``frame_id`` of the first message on ``topic`` in the bag at ``bag`` (the left
-    image's: what the output bag's messages are stamped with)."""
-    from lsn.recordings.bag import _rosbags
+def header_frame_id(bag: str | os.PathLike | OpenBag, topic: str) -> str:
+    """The ``frame_id`` of the first message on ``topic`` in ``bag`` (the left image's: what
+    the output bag's messages are stamped with): an :class:`lsn.recordings.bag.OpenBag`
+    (read through its reader), or a path."""
+    from lsn.recordings.bag import reading
     from lsn.recordings.calibration import first_message, frame_name
 
-    with _rosbags()([Path(bag)]) as reader:
+    with reading(bag) as reader:
         return frame_name(first_message(reader, topic).header.frame_id)
 
 
@@ -136,6 +154,73 @@ def remove_stale_bags(path: str | os.PathLike) -> list[Path]:
     return removed
 
 
+class EarlierBag:
+    """A bag that :class:`BagWriter` wrote (an earlier run's, at the file a resumed run
+    writes again), read to carry its frames into the new one (see the module): a context
+    manager, or :meth:`close`. Each message's bag time is its frame's stamp, ns.
+
+    Raises:
+        InputError: the file is not a bag rosbags reads, or has a topic that is not one of
+            :data:`TOPICS` with its type (:data:`MSGTYPES`).
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        from lsn.recordings.bag import _rosbags
+
+        self.path = Path(path)
+        self._reader = None
+        try:
+            reader = _rosbags()([self.path])
+            reader.open()
+        except InputError:
+            raise
+        except Exception as error:  # rosbags' own, for a file that is not a bag
+            raise InputError(f"{str(self.path)!r} is not a ROS 2 bag ({type(error).__name__}: "
+                             f"{error})") from None
+        self._reader = reader
+        wanted = {TOPICS[part]: MSGTYPES[part] for part in TOPICS}
+        foreign = [f"{c.topic} ({c.msgtype})" for c in self._reader.connections
+                   if wanted.get(c.topic) != c.msgtype]
+        if foreign:
+            self.close()
+            raise InputError(f"{str(self.path)!r} is not a bag of lsn infer --out-bag: it has "
+                             + ", ".join(foreign))
+
+    def images(self) -> Iterator[tuple[int, np.ndarray]]:
+        """``(stamp ns, H x W x 3 uint8)`` of each rectified left image (the image topic's
+        ``rgb8``, one a frame), in the order of their stamps."""
+        connections = [c for c in self._reader.connections if c.topic == TOPICS["image"]]
+        for connection, stamp, raw in self._reader.messages(connections) if connections else ():
+            msg = self._reader.deserialize(raw, connection.msgtype)
+            if msg.encoding != "rgb8" or msg.step != 3 * msg.width:
+                raise InputError(f"{str(self.path)!r}: the image at stamp {stamp} ns is "
+                                 f"{msg.encoding} of {msg.step} bytes a row, not lsn's rgb8")
+            yield stamp, np.asarray(msg.data, np.uint8).reshape(msg.height, msg.width, 3)
+
+    def messages(self, stamps: set[int]) -> Iterator[Message]:
+        """The messages of the frames stamped ``stamps`` (ns), every topic's, in the order of
+        their bag times (what :class:`BagWriter`'s ``earlier`` takes); the bag is closed once
+        they are all read, or this generator is."""
+        try:
+            for connection, time, raw in self._reader.messages():
+                if time in stamps:
+                    yield connection.topic, connection.msgtype, time, bytes(raw)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Close the bag (again: nothing)."""
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
+
+    def __enter__(self) -> "EarlierBag":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def _rgb(colors: np.ndarray) -> np.ndarray:
     """uint8 ``(N, 3)`` RGB as PCL's packed ``rgb``: uint32 ``(N,)`` of ``0x00RRGGBB``, the
     bits of the float32 field."""
@@ -150,14 +235,23 @@ class BagWriter:
     Args:
         path: the mcap file to write (one there is replaced when the writer is closed).
         frame_id: the ``frame_id`` of every message's header (the rectified left camera's).
+        earlier: messages to carry into the bag as they are (:data:`Message`, in the order
+            of their bag times: :meth:`EarlierBag.messages`), each written before the first
+            frame stamped after it, those left when the writer is closed.
+
+    Attributes:
+        frames: the frames in the bag so far (messages on :data:`TOPICS`' image topic, one
+            a frame), those carried included; ``topics``: its topics so far.
     """
 
-    def __init__(self, path: str | os.PathLike, frame_id: str) -> None:
+    def __init__(self, path: str | os.PathLike, frame_id: str,
+                 earlier: Iterable[Message] = ()) -> None:
         Writer, mcap, self._types = _rosbags_writer()
         self.path = Path(path)
         self.frame_id = frame_id
         self.frames = 0
         self.topics: set[str] = set()
+        self._earlier = iter(earlier)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         for n in range(1000):  # a free name: a failed writer of this process keeps its own
             self._folder = self.path.parent / f".{self.path.name}.{os.getpid()}.{n}{_SUFFIX}"
@@ -166,14 +260,28 @@ class BagWriter:
         self._writer = Writer(self._folder, version=9, storage_plugin=mcap)
         self._writer.open()
         self._connections: dict[str, Any] = {}
+        self._next: Message | None = next(self._earlier, None)  # the earlier one to write next
 
-    def _write(self, topic: str, msgtype: str, stamp: int, message: Any) -> None:
+    def _put(self, topic: str, msgtype: str, stamp: int, data: bytes) -> None:
+        """Write one serialised message at bag time ``stamp`` ns."""
         if topic not in self._connections:
             self._connections[topic] = self._writer.add_connection(topic, msgtype,
                                                                    typestore=self._types)
             self.topics.add(topic)
-        self._writer.write(self._connections[topic], stamp,
-                           self._types.serialize_cdr(message, msgtype))
+        self._writer.write(self._connections[topic], stamp, data)
+        if topic == TOPICS["image"]:
+            self.frames += 1
+
+    def _write(self, part: str, stamp: int, message: Any) -> None:
+        """Write ``message`` on the topic of ``part`` (a key of :data:`TOPICS`)."""
+        self._put(TOPICS[part], MSGTYPES[part], stamp,
+                  self._types.serialize_cdr(message, MSGTYPES[part]))
+
+    def _carry(self, before: int | None) -> None:
+        """Write the earlier messages whose bag time is before ``before`` ns (None: all)."""
+        while self._next is not None and (before is None or self._next[2] < before):
+            self._put(*self._next)
+            self._next = next(self._earlier, None)
 
     def _image(self, header: Any, pixels: np.ndarray, encoding: str) -> Any:
         """A ``sensor_msgs/Image`` of ``(H, W)`` float32 (``32FC1``) or ``(H, W, 3)`` uint8
@@ -201,6 +309,7 @@ class BagWriter:
                 ``(N, 3)`` RGB and ``point_confidence`` ``(N,)`` (or None: no such field)
                 of each.
         """
+        self._carry(stamp)
         t = self._types.types
         sec, nanosec = divmod(int(stamp), 1_000_000_000)
         header = t["std_msgs/msg/Header"](
@@ -209,30 +318,24 @@ class BagWriter:
         height, width = depth.shape
         roi = t["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=height,
                                                      width=width, do_rectify=False)
-        self._write(TOPICS["image"], "sensor_msgs/msg/Image", stamp,
-                    self._image(header, image, "rgb8"))
-        self._write(TOPICS["camera_info"], "sensor_msgs/msg/CameraInfo", stamp,
-                    t["sensor_msgs/msg/CameraInfo"](
-                        header=header, height=camera.height, width=camera.width,
-                        distortion_model="plumb_bob", d=np.zeros(5),
-                        k=np.asarray(camera.K, np.float64).ravel(), r=np.eye(3).ravel(),
-                        p=camera.P.ravel(), binning_x=0, binning_y=0, roi=roi))
-        self._write(TOPICS["depth"], "sensor_msgs/msg/Image", stamp, self._image(
+        self._write("image", stamp, self._image(header, image, "rgb8"))
+        self._write("camera_info", stamp, t["sensor_msgs/msg/CameraInfo"](
+            header=header, height=camera.height, width=camera.width,
+            distortion_model="plumb_bob", d=np.zeros(5),
+            k=np.asarray(camera.K, np.float64).ravel(), r=np.eye(3).ravel(),
+            p=camera.P.ravel(), binning_x=0, binning_y=0, roi=roi))
+        self._write("depth", stamp, self._image(
             header, np.where(depth > 0, depth, np.nan).astype(np.float32), "32FC1"))
         valid = (disparity > 0) & (depth > 0)
         shifted = np.where(valid, disparity + doffs, NO_DISPARITY).astype(np.float32)
-        self._write(TOPICS["disparity"], "stereo_msgs/msg/DisparityImage", stamp,
-                    t["stereo_msgs/msg/DisparityImage"](
-                        header=header, image=self._image(header, shifted, "32FC1"),
-                        f=float(focal), t=float(baseline), valid_window=roi,
-                        min_disparity=0.0, max_disparity=float(shifted.max(initial=0.0)),
-                        delta_d=0.0))
+        self._write("disparity", stamp, t["stereo_msgs/msg/DisparityImage"](
+            header=header, image=self._image(header, shifted, "32FC1"), f=float(focal),
+            t=float(baseline), valid_window=roi, min_disparity=0.0,
+            max_disparity=float(shifted.max(initial=0.0)), delta_d=0.0))
         if confidence is not None:
-            self._write(TOPICS["confidence"], "sensor_msgs/msg/Image", stamp,
+            self._write("confidence", stamp,
                         self._image(header, confidence.astype(np.float32), "32FC1"))
-        self._write(TOPICS["points"], "sensor_msgs/msg/PointCloud2", stamp,
-                    self._cloud(header, points, colors, point_confidence))
-        self.frames += 1
+        self._write("points", stamp, self._cloud(header, points, colors, point_confidence))
 
     def _cloud(self, header: Any, points: np.ndarray, colors: np.ndarray,
                confidence: np.ndarray | None) -> Any:
@@ -254,7 +357,9 @@ class BagWriter:
             is_dense=True)
 
     def close(self) -> None:
-        """Finish the bag and rename its mcap to ``path`` (fsynced first: whole or absent)."""
+        """Write the earlier messages left, finish the bag and rename its mcap to ``path``
+        (fsynced first: whole or absent)."""
+        self._carry(None)
         self._writer.close()
         written = self._folder / f"{self._folder.name}.mcap"
         with open(written, "rb+") as handle:

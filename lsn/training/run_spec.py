@@ -19,8 +19,12 @@ then photometric augmentation.
 
 from __future__ import annotations
 
+import collections.abc
 import difflib
 import inspect
+import json
+import types
+import typing
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -121,9 +125,63 @@ class DataSpec(Options):
                           transform=transform)
 
 
-def make_dataset(name: str, args: dict[str, Any], transform=None):
+_COLLECTIONS = (list, tuple, set, frozenset, collections.abc.Collection,
+                collections.abc.Sequence, collections.abc.Iterable)
+"""The origins of the annotations that ask for several values."""
+
+
+def _wanted_list(hint: Any) -> tuple[int | None, str] | None:
+    """``(length, what)`` for an annotation that asks for a list (``Sequence[X]``,
+    ``Iterable[X]``, ``tuple[X, ...]``: length None; ``tuple[int, int]``: 2) and takes no
+    single value (``Sequence[...] | PathLike`` takes a path: None), ``what`` saying what it
+    wants; else None."""
+    members = (typing.get_args(hint) if typing.get_origin(hint) in (typing.Union,
+                                                                    types.UnionType)
+               else (hint,))
+    members = [m for m in members if m is not type(None)]
+    if not members or any((typing.get_origin(m) or m) not in _COLLECTIONS for m in members):
+        return None
+    items = typing.get_args(members[0])
+    names = [getattr(t, "__name__", str(t)) for t in items if t is not Ellipsis]
+    if typing.get_origin(members[0]) is tuple and items and items[-1] is not Ellipsis:
+        return len(items), f"a list of {len(items)} ({', '.join(names)})"
+    return None, "a list" + (f" of {names[0]}" if len(names) == 1 else "")
+
+
+def _fitted_args(name: str, cls, args: dict[str, Any], label: str) -> dict[str, Any]:
+    """``args`` of dataset ``name`` (``cls``) fitted to the annotations of its parameters:
+    a single value where a list is wanted (``--arg ids=46``, ``"ids": "000046"``) becomes a
+    one-item list, as a string would otherwise be read character by character; where a list
+    of a fixed length is wanted (``cameras: tuple[int, int]``) a single value or a list of
+    another length is an error (SpecError naming ``label`` and the argument)."""
+    try:
+        hints = typing.get_type_hints(cls.__init__ if inspect.isclass(cls) else cls)
+    except (NameError, TypeError):  # a plugin's annotations that do not resolve: as given
+        return args
+    defaults = {key: p.default for key, p in inspect.signature(cls).parameters.items()}
+    fitted = dict(args)
+    for key, value in args.items():
+        wanted = None if value is None else _wanted_list(hints.get(key))
+        if wanted is None:
+            continue
+        length, what = wanted
+        single = isinstance(value, (str, bytes, int, float))
+        if single and length is None:
+            fitted[key] = [value]
+        elif single or (length is not None and isinstance(value, (list, tuple))
+                        and len(value) != length):
+            default = defaults.get(key)
+            example = (f" (its default: {json.dumps(list(default))})"
+                       if isinstance(default, (list, tuple)) else "")
+            raise SpecError(f"{label} {key!r}: expected {what} for dataset {name!r}{example}, "
+                            f"got {value!r}")
+    return fitted
+
+
+def make_dataset(name: str, args: dict[str, Any], transform=None, *, label: str = "data.args"):
     """The dataset ``name`` of :data:`lsn.config.registries.DATASETS` made with ``**args`` and
-    ``transform``, with errors that name the argument."""
+    ``transform``, with errors that name ``label`` (where the arguments come from) and the
+    argument; a single value where the dataset wants a list is one (:func:`_fitted_args`)."""
     if name not in DATASETS:
         raise SpecError(unknown_message("dataset", name, DATASETS.names()))
     cls = DATASETS.get(name).component
@@ -135,9 +193,9 @@ def make_dataset(name: str, args: dict[str, Any], transform=None):
         hints = [f"{arg!r}: did you mean {near[0]!r}?" for arg in args if arg not in params
                  for near in [difflib.get_close_matches(arg, params, n=1, cutoff=0.6)] if near]
         hint = f" ({'; '.join(hints)})" if hints else ""
-        raise SpecError(f"data.args: {error} for dataset {name!r}{hint}; it takes: "
+        raise SpecError(f"{label}: {error} for dataset {name!r}{hint}; it takes: "
                         f"{', '.join(params)}") from None
-    return cls(**args, transform=transform)
+    return cls(**_fitted_args(name, cls, args, label), transform=transform)
 
 
 class RunSpec(Options):

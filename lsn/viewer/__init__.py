@@ -2,6 +2,6 @@
 ``pip install 'lsn[view]'``, imported only when a frame is logged); ``lsn view`` reads an
 ``lsn infer`` output folder into it."""
 
-from lsn.viewer.rerun_log import ENTITIES, ViewFrame, log_frames
+from lsn.viewer.rerun_log import ENTITIES, ViewFrame, lidar_logs, log_frames
 
-__all__ = ["ENTITIES", "ViewFrame", "log_frames"]
+__all__ = ["ENTITIES", "ViewFrame", "lidar_logs", "log_frames"]

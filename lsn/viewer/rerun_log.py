@@ -1,5 +1,5 @@
-"""Log frames of depth, confidence and fused points to Rerun (``rerun-sdk``, the ``view``
-extra), on a timeline.
+"""Log frames of depth, confidence, Lidar points and fused points to Rerun (``rerun-sdk``,
+the ``view`` extra), on a timeline.
 
 The entities (:data:`ENTITIES`), in the rectified left camera's frame (x right, y down, z
 forward, metres: ``world`` is logged as Rerun's ``RDF``)::
@@ -9,6 +9,12 @@ forward, metres: ``world`` is logged as Rerun's ``RDF``)::
     world/camera/image/depth       rr.DepthImage, meter=1: H x W float32 m, 0 = no value
                                    (Rerun back-projects it through the pinhole)
     world/camera/image/confidence  rr.Image, grey: H x W float32 in [0, 1]
+    world/camera/image/lidar/kept  rr.Points2D: the Lidar points lsn.fuse kept, green, at
+                                   their pixels' centres (Rerun's image coordinates: a
+                                   pixel (u, v) spans [u, u + 1) x [v, v + 1))
+    world/camera/image/lidar/dropped  rr.Points2D: those it dropped, red
+    world/lidar/kept               rr.Points3D: the kept Lidar points, N x 3 m, green
+    world/lidar/dropped            rr.Points3D: the dropped ones, red
     world/points                   rr.Points3D: the fused points, N x 3 m, their colours
                                    N x 3 uint8 (in another frame than the rectified camera's,
                                    --points-frame camera|lidar: FRAME/points, a 3D space of
@@ -17,8 +23,10 @@ forward, metres: ``world`` is logged as Rerun's ``RDF``)::
 
 Every frame is logged at its index on the ``frame`` timeline and, where it has one (a
 recording's left image stamp), at its time on ``stamp``. A frame's missing parts (no
-camera, no confidence, no cloud) are not logged. The frames of one of several recordings
-(:attr:`ViewFrame.recording`) have their entities under ``RECORDING/``
+camera, no confidence, no cloud, no Lidar) are not logged; a frame with Lidar points logs
+both sets, an empty one too (so that the last frame's do not stay in view), in 3D where the
+file holds the points (:func:`lidar_logs` gathers them). The frames of one of several
+recordings (:attr:`ViewFrame.recording`) have their entities under ``RECORDING/``
 (``RECORDING/world/...``), a 3D space each: recordings at the same times do not overwrite
 each other.
 """
@@ -40,12 +48,22 @@ ENTITIES = {
     "rgb": "world/camera/image/rgb",
     "depth": "world/camera/image/depth",
     "confidence": "world/camera/image/confidence",
+    "lidar_kept_image": "world/camera/image/lidar/kept",
+    "lidar_dropped_image": "world/camera/image/lidar/dropped",
+    "lidar_kept": "world/lidar/kept",
+    "lidar_dropped": "world/lidar/dropped",
     "points": "world/points",
     "disparity_color": "previews/disparity",
 }
 """What each part of a frame is logged as (see the module)."""
 
 INSTALL = "pip install 'lsn[view]'"
+
+KEPT_COLOR = (0, 200, 0)
+"""uint8 RGB of the Lidar points lsn.fuse kept: green."""
+
+DROPPED_COLOR = (230, 0, 0)
+"""uint8 RGB of the Lidar points it dropped: red."""
 
 
 @dataclass
@@ -59,7 +77,9 @@ class ViewFrame:
     ``(width, height)`` px of its camera; ``depth``: H x W float32 m (0 or NaN = no value);
     ``confidence``: H x W float32 in [0, 1]; ``points``: N x 3 float m and ``colors``:
     N x 3 uint8; ``points_frame``: the points' frame (``"rectified"``: the camera's);
-    ``disparity_color``: the preview, any size x 3 uint8."""
+    ``disparity_color``: the preview, any size x 3 uint8; ``lidar``: the Lidar points of
+    ``lidar/NAME.npz`` (:mod:`lsn.commands.outputs`: ``pixels`` M x 2 int (u, v) px,
+    ``kept`` M bool, ``points`` M x 3 m or absent)."""
 
     name: str
     index: int
@@ -74,6 +94,34 @@ class ViewFrame:
     colors: np.ndarray | None = None
     points_frame: str = "rectified"
     disparity_color: np.ndarray | None = None
+    lidar: dict[str, np.ndarray] | None = None
+
+
+def lidar_logs(frame: ViewFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """What is logged of ``frame``'s Lidar points, ``{part of ENTITIES: (positions,
+    colours)}``: the points lsn.fuse kept (green, :data:`KEPT_COLOR`) and dropped (red,
+    :data:`DROPPED_COLOR`) in the image, positions (N, 2) float32 px at their pixels'
+    centres (u + 0.5, v + 0.5), and, where the file holds the points, in 3D, (N, 3) float32
+    m in the rectified camera's frame (a point without a depth, NaN, left out); colours
+    (N, 3) uint8. Each set is there even when empty; {} without Lidar points."""
+    if frame.lidar is None:
+        return {}
+    kept = np.asarray(frame.lidar["kept"], bool)
+    pixels = np.asarray(frame.lidar["pixels"], np.float32) + np.float32(0.5)
+    points = frame.lidar.get("points")
+    out = {}
+    for name, chosen, color in (("kept", kept, KEPT_COLOR), ("dropped", ~kept, DROPPED_COLOR)):
+        out[f"lidar_{name}_image"] = _coloured(pixels[chosen], color)
+        if points is not None:
+            placed = chosen & np.isfinite(points).all(axis=1)
+            out[f"lidar_{name}"] = _coloured(np.asarray(points, np.float32)[placed], color)
+    return out
+
+
+def _coloured(positions: np.ndarray, color: tuple[int, int, int]
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """``positions`` (N, 2|3) with ``color`` for each, (N, 3) uint8."""
+    return positions, np.tile(np.array(color, np.uint8), (len(positions), 1))
 
 
 def import_rerun() -> Any:
@@ -124,6 +172,9 @@ def _log_frame(stream: Any, rr: Any, frame: ViewFrame) -> None:
     if frame.confidence is not None:
         stream.log(root + ENTITIES["confidence"],
                    rr.Image(np.asarray(frame.confidence, np.float32), color_model="L"))
+    for part, (positions, colors) in lidar_logs(frame).items():
+        points = rr.Points2D if positions.shape[1] == 2 else rr.Points3D
+        stream.log(root + ENTITIES[part], points(positions, colors=colors))
     if frame.points is not None:
         entity = (ENTITIES["points"] if frame.points_frame == "rectified"
                   else f"{frame.points_frame}/points")

@@ -204,24 +204,44 @@ def test_out_bag_of_a_folder_reads_back(confidence, run_lsn, model_args, small_p
                 <= 0.5 / 65535 + 1e-6
 
 
-def test_out_bag_of_a_bag_carries_its_headers(run_lsn, model_args, small_pair, tmp_path):
-    """A recording's frames are stamped with their left image's header stamp (exact ns) and
-    frame_id; a resumed run with --out-bag makes every frame again, so its bag is whole."""
-    require_module("rosbags", "ros")
+RECORDING = ["--left", "/cam/left/image_rect", "--right", "/cam/right/image_rect"]
+
+
+def small_recording(path: Path, small_pair, stamps) -> Path:
+    """A ROS 2 mcap bag of the small pair at each of ``stamps`` (int ns) on RECORDING's
+    image topics (frame_id ``cam``, tests/ros_bags.header's)."""
     from ros_bags import image_msg, write_bag
 
     left, right = (to_uint8(read_image(p)) for p in small_pair)
-    stamps = [1_700_000_000_123_456_789, 1_700_000_000_223_456_789]
     messages = []
     for stamp in stamps:
-        messages += [("/cam/left/image_rect", "sensor_msgs/msg/Image", stamp,
+        messages += [(RECORDING[1], "sensor_msgs/msg/Image", stamp,
                       lambda ts, s=stamp: image_msg(ts, s, left)),
-                     ("/cam/right/image_rect", "sensor_msgs/msg/Image", stamp,
+                     (RECORDING[3], "sensor_msgs/msg/Image", stamp,
                       lambda ts, s=stamp: image_msg(ts, s, right))]
-    recording = write_bag(tmp_path / "drive", "ros2-mcap", messages)
+    return write_bag(path, "ros2-mcap", messages)
+
+
+def raw_bag(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    """``{topic: [(bag time ns, serialised message)]}`` of a bag, in time order."""
+    from rosbags.highlevel import AnyReader
+
+    found: dict[str, list] = {}
+    with AnyReader([path]) as reader:
+        for connection, time, raw in reader.messages():
+            found.setdefault(connection.topic, []).append((time, bytes(raw)))
+    return found
+
+
+def test_out_bag_of_a_bag_carries_its_headers(run_lsn, model_args, small_pair, tmp_path):
+    """A recording's frames are stamped with their left image's header stamp (exact ns) and
+    frame_id; --overwrite makes every frame again into a new bag; a new --out-bag for a
+    folder whose frames are done makes them again (the file has none of them)."""
+    require_module("rosbags", "ros")
+    stamps = [1_700_000_000_123_456_789, 1_700_000_000_223_456_789]
+    recording = small_recording(tmp_path / "drive", small_pair, stamps)
     out, bag = tmp_path / "out", tmp_path / "fused.mcap"
-    args = ["infer", "--bag", recording, "--left", "/cam/left/image_rect", "--right",
-            "/cam/right/image_rect", *CAMERA, "--out", out, *model_args]
+    args = ["infer", "--bag", recording, *RECORDING, *CAMERA, "--out", out, *model_args]
     code, text, err = run_lsn(*args, "--out-bag", bag)
     assert code == 0, err
     assert "stamped with each frame's left image header" in text
@@ -236,17 +256,102 @@ def test_out_bag_of_a_bag_carries_its_headers(run_lsn, model_args, small_pair, t
     there = png > 0
     assert there.mean() > 0.9 and np.abs(depth[there] - png[there]).max() <= 0.5 / 256 + 1e-5
 
-    (out / "disparity" / f"{stamps[1]}.png").unlink()          # one frame left to do
-    code, text, err = run_lsn(*args, "--out-bag", bag)
-    assert_one_line_error((code, text, err), "--out-bag", "exists", "--overwrite")
     code, text, err = run_lsn(*args, "--out-bag", bag, "--overwrite")
     assert code == 0, err
     assert "[2/2]" in text and [m[1] for m in read_bag(bag)["/lsn/depth"]] == stamps
     (out / "disparity" / f"{stamps[1]}.png").unlink()
-    code, text, err = run_lsn(*args, "--out-bag", tmp_path / "again.mcap")
+    again = tmp_path / "again.mcap"
+    code, text, err = run_lsn(*args, "--out-bag", again)
     assert code == 0, err
-    assert "--out-bag: the 1 of 2 frames done before are made again" in text
-    assert [m[1] for m in read_bag(tmp_path / "again.mcap")["/lsn/depth"]] == stamps
+    assert f"--out-bag: 1 of the 1 frames done before are not in {str(again)!r}: made " \
+        "again" in text and "[2/2]" in text
+    assert [m[1] for m in read_bag(again)["/lsn/depth"]] == stamps
+
+
+def test_a_resumed_run_carries_its_earlier_bags_frames(run_lsn, model_args, small_pair,
+                                                       tmp_path, monkeypatch):
+    """Ctrl-C in the second of three frames leaves a bag of the first; the run again makes
+    only the two others (lsn.fuse twice) and its bag holds every frame once, each message
+    byte for byte a fresh whole run's."""
+    require_module("rosbags", "ros")
+    from lsn.commands import infer
+
+    stamps = [1_700_000_000_000_000_000 + i * 100_000_000 for i in range(3)]
+    recording = small_recording(tmp_path / "drive", small_pair, stamps)
+    fuse, calls, stop = infer._fuse, [], {2}
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        if len(calls) in stop:
+            raise KeyboardInterrupt
+        return fuse(*args, **kwargs)
+
+    def run(out, bag):
+        calls.clear()
+        return run_lsn("infer", "--bag", recording, *RECORDING, *CAMERA, "--out", out,
+                       "--out-bag", bag, *model_args)
+
+    monkeypatch.setattr(infer, "_fuse", counted)
+    out, bag = tmp_path / "out", tmp_path / "out" / "fused.mcap"
+    code, _, err = run(out, bag)
+    assert code == 130, err
+    assert "a rerun adds the others" in err
+    assert [time for time, _ in raw_bag(bag)["/lsn/depth"]] == stamps[:1]
+    stop.clear()
+    code, text, err = run(out, bag)
+    assert code == 0, err
+    assert len(calls) == 2 and "1 of 3 frames already have all their outputs" in text
+    assert f"lsn infer: {str(bag)!r}: 3 frames on" in text
+    code, _, err = run(tmp_path / "fresh", tmp_path / "fresh.mcap")
+    assert code == 0 and len(calls) == 3, err
+    resumed, fresh = raw_bag(bag), raw_bag(tmp_path / "fresh.mcap")
+    assert sorted(resumed) == sorted(fresh) and len(resumed) == 5  # no confidence: withheld
+    for topic, messages in resumed.items():
+        assert [time for time, _ in messages] == stamps, topic      # each frame once
+        assert messages == fresh[topic], topic
+    assert not list(tmp_path.glob("out/.*"))                 # the temporary bag folder is gone
+
+
+def lsn_bag(path: Path, stamp: int, image: np.ndarray) -> Path:
+    """A bag of lsn.recordings.writer of one frame at ``stamp`` ns with ``image``."""
+    from lsn.recordings.writer import BagWriter, RectifiedCamera
+
+    height, width = image.shape[:2]
+    writer = BagWriter(path, "cam")
+    writer.write_frame(stamp, RectifiedCamera(width, height, ((F, 0, 30), (0, F, 20), (0, 0, 1))),
+                       image=image, depth=np.ones((height, width)),
+                       disparity=np.full((height, width), F * B), focal=F, baseline=B,
+                       doffs=0.0, confidence=None, points=np.zeros((0, 3)),
+                       colors=np.zeros((0, 3), np.uint8), point_confidence=None)
+    writer.close()
+    return path
+
+
+def test_an_out_bag_of_another_run_is_refused(run_lsn, model_args, small_pair, tmp_path):
+    """--out-bag on a file that is not this run's earlier bag (not a bag; a frame at a
+    stamp the run has not; another image at a frame's stamp) is refused before any frame,
+    in one line, the file left as it was."""
+    require_module("rosbags", "ros")
+    stamp = 1_700_000_000_000_000_000
+    recording = small_recording(tmp_path / "drive", small_pair, [stamp])
+    args = ["infer", "--bag", recording, *RECORDING, *CAMERA, "--out", tmp_path / "out",
+            *model_args]
+    code, _, err = run_lsn(*args)
+    assert code == 0, err
+    rect = read_raw_image(tmp_path / "out" / "rect" / f"{stamp}.png")
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not a bag")
+    for path, fragments in [
+            (junk, ["is not a ROS 2 bag"]),
+            (lsn_bag(tmp_path / "other.mcap", stamp + 1, rect),
+             ["is not this run's earlier bag", f"1 frames at stamp {stamp + 1} ns, this run "
+              "makes 0"]),
+            (lsn_bag(tmp_path / "image.mcap", stamp, rect[::-1].copy()),
+             ["is not this run's earlier bag", f"is not frame '{stamp}''s rect/{stamp}.png"])]:
+        before = path.read_bytes()
+        assert_one_line_error(run_lsn(*args, "--out-bag", path), "--out-bag", str(path),
+                              *fragments, "--overwrite replaces it")
+        assert path.read_bytes() == before
 
 
 def test_out_bag_options_are_checked(run_lsn, model_args, small_pair, tmp_path):

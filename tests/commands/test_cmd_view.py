@@ -1,5 +1,7 @@
 """``lsn view``: an ``lsn infer`` output folder logged to a Rerun recording (``--save``), read
-back with rerun's own reader; the refusals (no rerun-sdk, not an output folder, --frames)."""
+back with rerun's own reader; the Lidar points lsn.fuse kept and dropped, as ``lsn infer``
+writes them (``lidar/``) and as they are gathered to be logged (without rerun); the refusals
+(no rerun-sdk, not an output folder, --frames)."""
 
 from __future__ import annotations
 
@@ -10,9 +12,11 @@ import numpy as np
 import pytest
 from conftest import assert_one_line_error, make_folder
 
-from lsn.commands.view import frame_names, read_depth
-from lsn.io import write_depth_mm_png, write_depth_png, write_depth_tiff
-from lsn.viewer import ENTITIES
+from lsn.commands.outputs import read_lidar_points
+from lsn.commands.view import frame_names, read_depth, read_frames
+from lsn.io import write_depth_mm_png, write_depth_png, write_depth_tiff, write_disparity_png
+from lsn.viewer import ENTITIES, ViewFrame, lidar_logs
+from lsn.viewer.rerun_log import DROPPED_COLOR, KEPT_COLOR
 
 CAMERA = ["--focal", "100", "--baseline", "0.1"]
 
@@ -50,6 +54,96 @@ def out(tmp_path, small_pair, model_args, run_lsn, measured):
                            *model_args)
     assert code == 0, err
     return out
+
+
+@pytest.fixture
+def lidar_out(tmp_path, small_pair, model_args, run_lsn, monkeypatch):
+    """An ``lsn infer`` output of the small pair (its frame ``left``) with a Lidar disparity
+    PNG, half its points at the pair's 4 px and half 10 px off, and lsn.fuse's FuseResult
+    of it."""
+    from lsn.commands import infer
+
+    lidar = np.zeros((48, 64), np.float32)
+    lidar[::5, ::5] = 4.0
+    lidar[2::5, 2::5] = 14.0
+    write_disparity_png(tmp_path / "lidar.png", lidar)
+    fuse, results = infer._fuse, []
+
+    def kept(*args, **kwargs):
+        results.append(fuse(*args, **kwargs))
+        return results[-1]
+
+    monkeypatch.setattr(infer, "_fuse", kept)
+    out = tmp_path / "lidar_out"
+    code, _, err = run_lsn("infer", *small_pair, "--lidar", tmp_path / "lidar.png", *CAMERA,
+                           "--out", out, *model_args)
+    assert code == 0, err
+    return out, results[0]
+
+
+def test_infer_writes_the_lidar_points_kept_and_dropped(lidar_out):
+    """lidar/NAME.npz: lsn.fuse's Lidar in the left view and what its Verify test kept,
+    exactly, each point's pixel (u, v) in row-major order and its 3D point (the small pair's
+    camera, principal point at the image centre)."""
+    out, result = lidar_out
+    stored = read_lidar_points(out / "lidar" / "left.npz")
+    rows, cols = np.nonzero(result.lidar_left > 0)
+    assert len(rows) == 2 * 10 * 13 and set(result.lidar_left[rows, cols]) == {4.0, 14.0}
+    assert {k: v.dtype for k, v in stored.items()} == {
+        "pixels": np.int32, "disparity": np.float32, "kept": bool, "points": np.float32}
+    np.testing.assert_array_equal(stored["pixels"], np.stack([cols, rows], axis=1))
+    np.testing.assert_array_equal(stored["disparity"], result.lidar_left[rows, cols])
+    np.testing.assert_array_equal(stored["kept"], result.kept_left[rows, cols])
+    assert 0 < stored["kept"].sum() < len(rows)               # some kept, some dropped
+    z = 100.0 * 0.1 / stored["disparity"]
+    np.testing.assert_allclose(stored["points"], np.stack(
+        [(cols - 31.5) * z / 100.0, (rows - 23.5) * z / 100.0, z], axis=1), rtol=1e-6)
+
+
+def test_the_lidar_points_are_gathered_green_kept_red_dropped(lidar_out):
+    """What lsn view logs of a frame's Lidar (no rerun needed): the kept points green and
+    the dropped red, at their pixels' centres in the image and at their 3D points."""
+    out, _ = lidar_out
+    stored = read_lidar_points(out / "lidar" / "left.npz")
+    kept = stored["kept"]
+    (frame,) = read_frames(out, [("left", None)], {})
+    logs = lidar_logs(frame)
+    assert set(logs) == {"lidar_kept_image", "lidar_dropped_image", "lidar_kept",
+                         "lidar_dropped"} <= set(ENTITIES)
+    for name, chosen, color in (("kept", kept, KEPT_COLOR), ("dropped", ~kept, DROPPED_COLOR)):
+        pixels, colors = logs[f"lidar_{name}_image"]
+        np.testing.assert_array_equal(pixels, stored["pixels"][chosen] + 0.5)
+        points, colors_3d = logs[f"lidar_{name}"]
+        np.testing.assert_array_equal(points, stored["points"][chosen])
+        for c in (colors, colors_3d):
+            assert c.dtype == np.uint8 and (c == color).all() and len(c) == chosen.sum()
+
+
+def test_lidar_points_without_a_depth_are_only_in_the_image():
+    """A point without a depth (NaN) is left out in 3D; without points (no camera) only the
+    image's sets; an empty set is there, empty; no Lidar: nothing."""
+    lidar = {"pixels": np.array([[1, 2], [3, 4]], np.int32), "kept": np.array([True, True]),
+             "disparity": np.array([4.0, 0.5], np.float32),
+             "points": np.array([[0.0, 0.1, 2.5], [np.nan, np.nan, np.nan]], np.float32)}
+    logs = lidar_logs(ViewFrame("a", 0, lidar=lidar))
+    np.testing.assert_array_equal(logs["lidar_kept"][0], lidar["points"][:1])
+    np.testing.assert_array_equal(logs["lidar_kept_image"][0], [[1.5, 2.5], [3.5, 4.5]])
+    assert logs["lidar_dropped"][0].shape == (0, 3)
+    assert logs["lidar_dropped_image"][0].shape == (0, 2)
+    del lidar["points"]
+    assert set(lidar_logs(ViewFrame("a", 0, lidar=lidar))) == {"lidar_kept_image",
+                                                               "lidar_dropped_image"}
+    assert lidar_logs(ViewFrame("a", 0)) == {}
+
+
+def test_view_logs_the_lidar_points(rerun_sdk, lidar_out, tmp_path, run_lsn):
+    out, _ = lidar_out
+    code, text, err = run_lsn("view", out, "--save", tmp_path / "lidar.rrd")
+    assert code == 0, err
+    assert "lidar" in text
+    logged = read_rrd(tmp_path / "lidar.rrd")
+    for part in ("lidar_kept_image", "lidar_dropped_image", "lidar_kept", "lidar_dropped"):
+        assert logged["/" + ENTITIES[part]]["frame"] == [0], part
 
 
 def test_view_saves_every_frame_on_the_frame_timeline(rerun_sdk, out, tmp_path, run_lsn):

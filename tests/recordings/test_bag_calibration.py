@@ -58,13 +58,14 @@ def recorded_bag(tmp_path, kind="ros2-mcap", *, tf=None, dynamic=(), infos=None,
     return write_bag(tmp_path / ("rec.bag" if kind == "ros1" else "rec"), kind, out)
 
 
-def bag_frames(bag, *options, topics=(LEFT, RIGHT)):
-    """``lsn infer``'s frames of ``bag`` with ``options`` (infer._bag_frames)."""
+def bag_frames(bag, *options, topics=(LEFT, RIGHT), opened=None):
+    """``lsn infer``'s frames of ``bag`` with ``options`` (infer._bag_frames; ``opened``, a
+    list, gets the open bag)."""
     parser = argparse.ArgumentParser()
     infer.add_arguments(parser)
     args = parser.parse_args(["--bag", str(bag), "--left", topics[0], "--right", topics[1],
                               "--lidar", "/velodyne_points", *map(str, options)])
-    return infer._bag_frames(args)
+    return infer._bag_frames(args, opened)
 
 
 def assert_projects_as_kitti(calibration, atol=1e-3):
@@ -160,6 +161,35 @@ def test_kitti_calibration_from_camera_info_and_tf(tmp_path, kind, tree, capsys)
              "image in the link frame": "velodyne -> base_link -> stereo_left_link -> its "
                                         "optical frame (REP 103"}[tree]
     assert chain in out, out
+
+
+def test_the_bag_is_opened_once_for_its_frames_and_calibration(tmp_path, monkeypatch):
+    """lsn infer's frames of a recording and its calibration come through one opened reader
+    (one AnyReader made, whatever reads: pairing, CameraInfo and tf, a frame's messages,
+    the left image's frame_id), and the calibration is the one read from the path."""
+    from lsn.recordings import bag as bags
+    from lsn.recordings.calibration import read_recorded_calibration
+    from lsn.recordings.writer import header_frame_id
+
+    AnyReader, made = bags._rosbags(), []
+
+    class Counted(AnyReader):
+        def __init__(self, paths, *args, **kwargs):
+            made.append(paths)
+            super().__init__(paths, *args, **kwargs)
+
+    path, opened = recorded_bag(tmp_path), []
+    monkeypatch.setattr(bags, "_rosbags", lambda: Counted)
+    frames = bag_frames(path, opened=opened)
+    left, _, scan = frames[1].source()
+    assert header_frame_id(opened[0], LEFT) == OPTICAL
+    assert len(made) == 1 and left.shape == (12, 20, 3) and scan.shape == (3, 4)
+    opened[0].close()
+    through = read_recorded_calibration(path, LEFT, RIGHT, "/velodyne_points")  # its own
+    assert len(made) == 2
+    np.testing.assert_array_equal(frames[0].calibration.T_velo_to_cam,
+                                  through.lidar_to_camera(0))
+    np.testing.assert_array_equal(frames[0].calibration.P_left, through.left.P)
 
 
 def test_taking_the_link_frame_for_the_optical_one_misses_the_image(tmp_path):
