@@ -32,9 +32,9 @@ from typing import Callable, Sequence
 
 import torch
 
-from lsn.ablation import (CPU_SCENES, LIDAR_ROW, Row, RunRow, Scale, cpu_scale, judge,
-                          learning_curves, paper_scale, row_run_spec, row_spec, train_row,
-                          trained_runs)
+from lsn.ablation import (CPU_SCENES, LABELS, LIDAR_ROW, Row, RunRow, Scale, by_unit,
+                          cpu_scale, judge, learning_curves, paper_scale, row_run_spec,
+                          row_spec, train_row, trained_runs)
 from lsn.data.validation import validation_scenes
 from lsn.files import atomic_write_bytes
 
@@ -226,8 +226,10 @@ def judge_committed(args: argparse.Namespace, committed: Committed,
     scenes = validation_scenes(args.root, split="all" if args.smoke else args.split,
                                lines=(LINES,), real_lines=(LINES,), seed=0, names=names)
     extra = {name: nets[row] for name, row in (verified or {}).items()}
-    judged = judge({**nets, **extra}, scenes, scale=args.eval_scale, verified=set(extra),
-                   stereo_only=set(stereo_only))
+    judged = by_unit(judge({**nets, **extra}, scenes, scale=args.eval_scale,
+                           verified=set(extra), stereo_only=set(stereo_only)),
+                     {scene.name: scene.group for scene in scenes})
+    units = len(next(iter(judged.values()))[committed.rows[0].name])
     spec = row_run_spec(committed.rows[0])
     data = spec.data
     note = (f"CPU scale: lidarstereonet-lite (D = {spec.model.matching.max_disparity}) from "
@@ -236,8 +238,9 @@ def judge_committed(args: argparse.Namespace, committed: Committed,
             f"seeds {' '.join(map(str, args.seeds))}; judged "
             f"on the {len(scenes)} {split} scenes, the network alone with their {LINES}-line "
             f"Lidar, at {args.eval_scale:g}x size (the {LIDAR_ROW} row: the input Lidar on its "
-            f"own points); mean over scenes of the mean over seeds [95% interval] (two-stage "
-            f"bootstrap over scenes and seeds).")
+            f"own points); the {units} units of the scenes (a scene, or a drive's frames: "
+            f"near-copies, one unit), the mean over units of the mean over their frames and "
+            f"seeds [95% interval] (two-stage bootstrap: units, then their frames and seeds).")
     return nets, scenes, judged, note
 
 
@@ -286,6 +289,36 @@ def curves_section(committed: Committed, args: argparse.Namespace,
     return "\n\n".join(parts)
 
 
+DOMAINS = {"driving (KITTI)": lambda name: name.startswith("kitti"),
+           "indoor and outdoor (Middlebury, ETH3D)": lambda name: not name.startswith("kitti")}
+"""The scenes' two kinds, by name: the driving frames, and the rest."""
+
+
+def domain_section(rows: Sequence, judged, metric: str = "kitti_bad3") -> str:
+    """Each row's ``metric`` on each kind of scene (:data:`DOMAINS`), mean [95% interval], a
+    markdown table: the Lidar and the losses act differently on a driving frame's scan than on
+    a simulated scan of a close indoor scene."""
+    from lsn.ablation.verdicts import cell, interval_ordering
+
+    values = judged[metric]
+    names = [row.name for row in rows] + ([LIDAR_ROW] if LIDAR_ROW in values else [])
+    counts, cells, verdicts = {}, {name: [] for name in names}, []
+    for domain, member in DOMAINS.items():
+        part = {name: {s: v for s, v in values[name].items() if member(s)} for name in names}
+        counts[domain] = len(part[rows[0].name])
+        for name in names:
+            cells[name].append(cell(part, name) if part[name] else "-")
+        if counts[domain]:
+            verdicts.append(f"On the {domain} units alone: "
+                            + interval_ordering(rows, {metric: part}, metric))
+    head = ["row"] + [f"{domain}, {counts[domain]} units" for domain in DOMAINS]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    lines += ["| " + " | ".join([name] + cells[name]) + " |" for name in names]
+    return (f"By kind of scene, {LABELS.get(metric, metric)} (mean over the units of the mean "
+            "over their frames and seeds [95% interval]; the paper's tables are on KITTI, the "
+            "driving column):\n\n" + "\n".join(lines) + "\n\n" + "\n\n".join(verdicts))
+
+
 PAPER_STEPS = 5 * 42_104
 """Steps of a row at the paper's scale (5 epochs of the 42,104 KITTI odometry frames, batch 1:
 ``docs/paper-scale.md``)."""
@@ -316,8 +349,8 @@ def resolution_section(committed: Committed, judged, args: argparse.Namespace,
             if verdict != "not told apart":
                 continue
             gap, half = abs(s["ratio"] - 1), (s["ratio_high"] - s["ratio_low"]) / 2
-            need = (f"about {math.ceil(scenes * (half / gap) ** 2)} scenes (now {scenes}) if "
-                    f"the ratio held" if gap >= 0.005 else
+            need = (f"about {math.ceil(scenes * (half / gap) ** 2)} scenes or drives (now "
+                    f"{scenes}) if the ratio held" if gap >= 0.005 else
                     "no number of scenes: the rows are within 0.5% of each other")
             open_pairs.append(f"{ahead.name} / {behind.name} ({s['ratio']:.3f}x, the interval "
                               f"{half:.3f} either side): {need}")

@@ -30,8 +30,9 @@ import sys
 from typing import Sequence
 
 from _ablation_cli import (ABLATIONS, NEUTRAL_START, NEUTRAL_WORDS, Committed,
-                           committed_options, curves_section, judge_committed, parse, publish,
-                           resolution_section, scale_from, start_share, train_and_judge)
+                           committed_options, curves_section, domain_section,
+                           judge_committed, parse, publish, resolution_section,
+                           scale_from, start_share, train_and_judge)
 from lsn.ablation import (METRICS, Row, RunRow, Scale, interval_ordering, interval_table,
                           ordering, row_run_spec, row_spec, table)
 
@@ -106,7 +107,7 @@ def judged_runs(args) -> tuple[str, list[str], str]:
                              "zero: pretraining/ablations/fit_start.py).")
     sections = [interval_table(RUN_ROWS, judged) + "\n\n" + note + " No Fusion is judged "
                 "without the Lidar input.",
-                curves_section(COMMITTED, args),
+                domain_section(RUN_ROWS, judged), curves_section(COMMITTED, args),
                 resolution_section(COMMITTED, judged, args)]
     return caption, sections, interval_ordering(RUN_ROWS, judged)
 

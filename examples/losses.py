@@ -23,8 +23,9 @@ import sys
 from typing import Sequence
 
 from _ablation_cli import (ABLATIONS, NEUTRAL_START, NEUTRAL_WORDS, Committed,
-                           committed_options, curves_section, judge_committed, parse, publish,
-                           resolution_section, scale_from, train_and_judge)
+                           committed_options, curves_section, domain_section,
+                           judge_committed, parse, publish, resolution_section,
+                           scale_from, train_and_judge)
 from lsn.ablation import (METRICS, Row, RunRow, Scale, interval_ordering, interval_table,
                           ordering, row_key, row_spec, table)
 from lsn.build import loss_spec
@@ -88,6 +89,7 @@ def judged_runs(args) -> tuple[str, list[str], str]:
                "raw Lidar as input and in L_l), as the paper's loss ablation is \"evaluated on "
                "Core Architecture only\".")
     sections = [interval_table(RUN_ROWS, judged) + "\n\n" + note,
+                domain_section(RUN_ROWS, judged),
                 curves_section(COMMITTED, args, terms=("loss", "lidar", "warping")),
                 resolution_section(COMMITTED, judged, args)]
     return caption, sections, interval_ordering(RUN_ROWS, judged)

@@ -45,8 +45,6 @@ baselines' schedule, and its figure has no numbers to compare with.
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import sys
 import time
 import zlib
@@ -60,13 +58,12 @@ import torch
 
 import lsn
 from lsn.pipeline.baselines import nearest_fill
-from lsn.training.completion import build_completion, train_completion
+from lsn.training.completion import train_baseline
 from lsn.data.calibration import pinhole_calibration
 from lsn.data.noise import GaussianNoise, LidarNoiseSpec, Outliers, simulate_lidar_map
 from lsn.files import atomic_write_bytes
 from lsn.io import write_image
 from lsn.metrics import evaluate
-from lsn.config.registries import COMPLETION
 from lsn.pipeline.resize import resize_sparse_disparity
 from lsn.viz import line_plot
 
@@ -196,17 +193,13 @@ def judge(scenes: Sequence[Any], levels: Sequence[tuple[float, float]],
 # -- the baselines' training ----------------------------------------------------------------
 def trained_baselines(steps: int, out: Path, *, size: tuple[int, int], batch: int, frames: int,
                       seed: int, progress: bool) -> tuple[dict[str, torch.nn.Module], float]:
-    """SINet and S2D trained (or resumed) on the synthetic scenes' ground truth, and the
-    seconds it took."""
+    """SINet and S2D trained (or resumed) on the synthetic scenes' ground truth
+    (:func:`lsn.training.completion.train_baseline`, the Synthia protocol's noise-free 10 %
+    inputs), and the seconds it took."""
     start = time.perf_counter()
-    nets = {}
-    for row, name in ((SINET, "sinet"), (S2D, "s2d")):
-        net = build_completion(name, seed=seed)
-        options = {"spec": COMPLETION.get(name).spec().model_dump(mode="json"),
-                   "size": list(size), "batch": batch, "frames": frames, "seed": seed}
-        key = hashlib.sha256(json.dumps(options, sort_keys=True).encode()).hexdigest()[:12]
-        nets[row] = train_completion(net, steps, size=size, seed=seed, out=out / f"{name}-{key}",
-                                     batch=batch, frames=frames, progress=progress)
+    nets = {row: train_baseline(name, steps, out, size=size, batch=batch, frames=frames,
+                                seed=seed, progress=progress)
+            for row, name in ((SINET, "sinet"), (S2D, "s2d"))}
     return nets, time.perf_counter() - start
 
 

@@ -24,8 +24,9 @@ import sys
 from typing import Sequence
 
 from _ablation_cli import (ABLATIONS, NEUTRAL_START, NEUTRAL_WORDS, Committed,
-                           committed_options, curves_section, judge_committed, parse, publish,
-                           resolution_section, scale_from, train_and_judge, with_superpixels)
+                           committed_options, curves_section, domain_section,
+                           judge_committed, parse, publish, resolution_section,
+                           scale_from, train_and_judge, with_superpixels)
 from lsn.ablation import (Row, RunRow, interval_ordering, interval_table, ordering,
                           row_run_spec, table)
 from lsn.build import loss_spec
@@ -67,6 +68,7 @@ def judged_runs(args) -> tuple[str, list[str], str]:
                "soft plane fitting loss L_p (the paper's) or the hard plane constraint, with "
                f"SLIC superpixels of {CPU_SEGMENTS} segments a training frame. {PAPER_WORDS}")
     sections = [interval_table(RUN_ROWS, judged) + "\n\n" + note,
+                domain_section(RUN_ROWS, judged),
                 curves_section(COMMITTED, args, terms=("loss", "plane")),
                 resolution_section(COMMITTED, judged, args)]
     return caption, sections, interval_ordering(RUN_ROWS, judged)

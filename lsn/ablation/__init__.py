@@ -39,10 +39,11 @@ from lsn.ablation.runs import (RunRow, learning_curves, row_run_spec, run_folder
 from lsn.ablation.scales import (CPU_SCENES, LABELS, METRICS, Row, Scale, cpu_scale, ordering,
                                  paper_scale, row_key, row_spec, run, start_weights, table,
                                  train_row)
-from lsn.ablation.verdicts import (LIDAR_ROW, compare, interval_ordering, interval_table,
-                                   judge)
+from lsn.ablation.verdicts import (LIDAR_ROW, by_unit, compare, interval_ordering,
+                                   interval_table, judge)
 
-__all__ = ["CPU_SCENES", "LABELS", "LIDAR_ROW", "METRICS", "Row", "RunRow", "Scale", "compare",
+__all__ = ["CPU_SCENES", "LABELS", "LIDAR_ROW", "METRICS", "Row", "RunRow", "Scale", "by_unit",
+           "compare",
            "cpu_scale", "interval_ordering", "interval_table", "judge", "learning_curves",
            "ordering", "paper_scale", "row_key", "row_run_spec", "row_spec", "run",
            "run_folder", "start_weights", "steps_done", "table", "train_row", "train_run",

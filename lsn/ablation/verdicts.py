@@ -32,7 +32,8 @@ def judge(nets: Mapping[str, Mapping[int, torch.nn.Module]], scenes: Sequence[An
     """Every network of every row and seed on every validation scene, the network alone
     (:func:`lsn.evaluation.evaluate_model`, at ``scale`` times the scenes' size, judged at
     their full size) with the scene's own input Lidar; and the input Lidar itself as the
-    row :data:`LIDAR_ROW` (on its points, the same for every seed).
+    row :data:`LIDAR_ROW` (on its points, the same for every seed; only on the scenes where
+    some of its points have ground truth).
 
     Args:
         nets: row name -> seed -> network (eval mode).
@@ -67,9 +68,25 @@ def judge(nets: Mapping[str, Mapping[int, torch.nn.Module]], scenes: Sequence[An
                     if lidar is not None and row not in stereo_only:
                         out[m].setdefault(LIDAR_ROW, {}).setdefault(record["name"], {})[
                             seed] = float(lidar)
-    for m in metrics:  # the Lidar row where every scene has points, else none
-        if len(out[m].get(LIDAR_ROW, {})) != len(names):
-            out[m].pop(LIDAR_ROW, None)
+    return out
+
+
+def by_unit(judged: Judged, units: Mapping[str, str]) -> Judged:
+    """``judged`` with its scenes gathered into the units a bootstrap may draw apart:
+    ``units`` maps a scene's name to its unit (a driving frame's drive, whose frames are
+    near-copies; else the scene itself, :attr:`lsn.data.validation.ValidationScene.group`).
+    A unit's versions are its ``(scene, seed)`` pairs, so a row's figure is the mean over
+    units of the mean over their frames and seeds, and its interval draws units."""
+    return {m: {row: _gathered(scenes, units) for row, scenes in rows.items()}
+            for m, rows in judged.items()}
+
+
+def _gathered(scenes: Mapping[str, Mapping[int, float]], units: Mapping[str, str]
+              ) -> dict[str, dict[Any, float]]:
+    out: dict[str, dict[Any, float]] = {}
+    for scene, seeds in scenes.items():
+        for seed, value in seeds.items():
+            out.setdefault(units.get(scene, scene), {})[(scene, seed)] = value
     return out
 
 
@@ -82,7 +99,8 @@ def cell(values: Mapping[str, Mapping[str, Mapping[int, float]]], row: str) -> s
 def interval_table(rows: Sequence[Any], judged: Judged, metrics: Sequence[str] = METRICS
                    ) -> str:
     """A markdown table: a line per row (objects with ``name`` and ``paper``; and the input
-    Lidar's where judged), each metric's mean and 95% interval, then the paper's figures."""
+    Lidar's where judged, its name saying on how many of the scenes), each metric's mean and
+    95% interval, then the paper's figures."""
     head = ["row"] + [f"{LABELS.get(m, m)} (ours)" for m in metrics] + [
         f"{LABELS.get(m, m)} (paper)" for m in metrics]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
@@ -92,8 +110,12 @@ def interval_table(rows: Sequence[Any], judged: Judged, metrics: Sequence[str] =
         lines.append("| " + " | ".join([row.name] + [cell(judged[m], row.name)
                                                     for m in metrics] + paper) + " |")
     if all(LIDAR_ROW in judged[m] for m in metrics):
-        lines.append("| " + " | ".join([LIDAR_ROW] + [cell(judged[m], LIDAR_ROW)
-                                                     for m in metrics] + ["-"] * len(metrics))
+        scenes, total = len(judged[metrics[0]][LIDAR_ROW]), len(judged[metrics[0]][rows[0].name])
+        name = LIDAR_ROW if scenes == total else (
+            f"{LIDAR_ROW} ({scenes} of the {total} scenes: on the others no point of it has "
+            "ground truth)")
+        lines.append("| " + " | ".join([name] + [cell(judged[m], LIDAR_ROW)
+                                                for m in metrics] + ["-"] * len(metrics))
                      + " |")
     return "\n".join(lines)
 

@@ -86,23 +86,32 @@ class MergeModel:
 
     def probabilities(self, features: np.ndarray) -> np.ndarray:
         """(H, W, O) the raw probabilities of :data:`OUTPUTS` for (H, W, F) evidence (the
-        standardisation folded into the first layer, the activations in place: one pass of
-        three matrix products over the pixels)."""
+        standardisation folded into the first layer, the activations in place: three matrix
+        products over :data:`PIXEL_BLOCK` pixels at a time, whose hidden activations stay in
+        the CPU's cache; the same values as over all pixels at once)."""
         first, *rest = [m for m in self.net.layers if isinstance(m, nn.Linear)]
         with torch.no_grad():
             weight = first.weight / self.net.std
             bias = first.bias - weight @ self.net.mean
             x = torch.from_numpy(np.ascontiguousarray(features).reshape(-1, features.shape[-1]))
-            x = torch.addmm(bias, x, weight.T).relu_()
-            x = torch.addmm(rest[0].bias, x, rest[0].weight.T).relu_()
-            x = torch.addmm(rest[1].bias, x, rest[1].weight.T).sigmoid_()
-            return x.numpy().reshape(*features.shape[:-1], x.shape[-1])
+            out = torch.empty(x.shape[0], rest[1].weight.shape[0])
+            for start in range(0, x.shape[0], PIXEL_BLOCK):
+                h = torch.addmm(bias, x[start:start + PIXEL_BLOCK], weight.T).relu_()
+                h = torch.addmm(rest[0].bias, h, rest[0].weight.T).relu_()
+                torch.addmm(rest[1].bias, h, rest[1].weight.T,
+                            out=out[start:start + PIXEL_BLOCK]).sigmoid_()
+            return out.numpy().reshape(*features.shape[:-1], out.shape[-1])
 
     def confidence(self, p: np.ndarray, source: np.ndarray, merge: str) -> np.ndarray:
         """(H, W) the probability that the source each pixel took (``source``, (H, W)) is
         within 3 px: its raw p of ``p`` (H, W, O) through ``merge``'s calibration."""
         return apply_table(taken(p[..., :len(SOURCES)], source),
                            source, self.calibration.get(merge, {}), SOURCES)
+
+
+PIXEL_BLOCK = 16384
+"""Pixels :meth:`MergeModel.probabilities` takes at a time: 2 MB of 32 hidden activations, in
+the cache (KITTI frame, 466k pixels: bench_merge.py)."""
 
 
 def load_merge_model(path: str | Path) -> MergeModel:

@@ -219,3 +219,32 @@ def test_the_table_gives_each_row_its_mean_and_interval_and_the_paper():
         assert low <= mean <= high and not math.isclose(low, high)
         assert line.endswith(f" | {row.paper['kitti_bad3']:.4f} |")
     assert lines[-1].endswith(" | - |")
+
+
+def test_the_input_lidar_row_says_on_how_many_scenes_it_was_judged():
+    """A scene where no Lidar point has ground truth (a KITTI object frame judged on held-out
+    points) gives the input Lidar no figure: its row is over the other scenes, and says so."""
+    judged = values({"Type 1": 1.0, "Type 2": 0.8, "Full model": 0.5})
+    judged["kitti_bad3"][LIDAR_ROW] = {s: v for s, v in judged["kitti_bad3"]["Type 1"].items()
+                                       if s != "s0"}
+    last = interval_table(ROWS, judged, ("kitti_bad3",)).splitlines()[-1]
+    assert last.startswith(f"| {LIDAR_ROW} (5 of the 6 scenes: on the others no point of it "
+                           "has ground truth) | ")
+    mean = float(last.split(" | ")[1].split()[0])
+    assert mean == pytest.approx(np.mean([np.mean(list(v.values())) for v in
+                                          judged["kitti_bad3"][LIDAR_ROW].values()]), abs=1e-4)
+
+
+def test_a_drives_frames_are_one_unit_of_the_bootstrap():
+    """by_unit: the frames of a drive (near-copies) become one unit whose versions are its
+    (frame, seed) pairs; a row's figure is then the mean over units, a scene its own unit."""
+    from lsn.ablation import by_unit
+    from lsn.intervals import point_mean
+
+    judged = {"kitti_bad3": {"A": {"f1": {0: 0.1, 1: 0.3}, "f2": {0: 0.5, 1: 0.7},
+                                   "venus": {0: 0.2, 1: 0.2}}}}
+    units = by_unit(judged, {"f1": "drive", "f2": "drive", "venus": "venus"})["kitti_bad3"]
+    assert units == {"A": {"drive": {("f1", 0): 0.1, ("f1", 1): 0.3, ("f2", 0): 0.5,
+                                     ("f2", 1): 0.7},
+                           "venus": {("venus", 0): 0.2, ("venus", 1): 0.2}}}
+    assert point_mean(units, "A") == pytest.approx((0.4 + 0.2) / 2)

@@ -213,6 +213,8 @@ def check_committed(module, text: str, curves: list[str]) -> None:
                      r"raw frames with their scans and synthetic scenes \(the scanner Lidar "
                      rf"preset\), seeds {' '.join(map(str, seeds))}; judged on the 1 smoke "
                      r"scenes", text, re.M), text
+    assert "By kind of scene, > 3 px" in text and "On the indoor and outdoor (Middlebury, " \
+        "ETH3D) units alone: The paper's ordering" in text   # the smoke scene is indoor
     for what in curves:
         assert f"Learning curve, {what}" in text
     curve = table_rows(text, ["row"] + [f"{w * 100 + 1}-{w * 100 + 100}" for w in range(15)])
