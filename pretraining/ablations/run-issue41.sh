@@ -21,18 +21,26 @@ cd "$(dirname "$0")/../.."
 export JOBS=${JOBS:-2} THREADS=${THREADS:-1} LSN=${LSN:-.venv/bin/lsn}
 failed=()
 # Seed 0 of every table first (each table then has a row set to judge), then seed 1; the
-# plane table has one row, so its two seeds run together (JOBS runs at once).
-for step in "table5 0" "table6 0" "plane 0 1" "table5 1" "table6 1"; do
-    read -r table seeds <<< "$step"
-    echo "run-issue41.sh: $table seeds $seeds from $(date -u +%FT%TZ)"
-    if SEEDS=$seeds pretraining/ablations/tables.sh "$table" \
-        >> "pretraining/ablations/$table.nohup.log" 2>&1
+# tables of a phase run at once (three single-thread runs on the two cores: the plane table
+# has one row, so it goes beside Table 6's two).
+run() {  # run TABLE SEEDS: tables.sh for those seeds, its output appended to TABLE.nohup.log
+    echo "run-issue41.sh: $1 seeds $2 from $(date -u +%FT%TZ)"
+    if SEEDS=$2 pretraining/ablations/tables.sh "$1" >> "pretraining/ablations/$1.nohup.log" 2>&1
     then
-        echo "run-issue41.sh: $table seeds $seeds done $(date -u +%FT%TZ)"
+        echo "run-issue41.sh: $1 seeds $2 done $(date -u +%FT%TZ)"
     else
-        echo "run-issue41.sh: $table seeds $seeds failed, see pretraining/ablations/$table.nohup.log"
-        failed+=("$table-seeds-${seeds// /-}")
+        echo "run-issue41.sh: $1 seeds $2 failed, see pretraining/ablations/$1.nohup.log"
+        return 1
     fi
+}
+for phase in "table5:0" "table6:0 plane:0" "table5:1" "table6:1 plane:1"; do
+    pids=()
+    for job in $phase; do
+        run "${job%%:*}" "${job##*:}" & pids+=($!)
+    done
+    for i in "${!pids[@]}"; do
+        wait "${pids[$i]}" || failed+=("$(echo $phase | cut -d' ' -f$((i + 1)))")
+    done
 done
 [ ${#failed[@]} -eq 0 ] || { echo "run-issue41.sh: failed: ${failed[*]}"; exit 1; }
 echo "run-issue41.sh: all done"

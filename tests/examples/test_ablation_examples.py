@@ -183,8 +183,9 @@ def test_feedback_loop(example, capsys, tmp_path):
     assert head.endswith(" held") == all(p[-1] == "better" for p in judged)
 
 
-COMMITTED_SEEDS = {"losses": (0,), "fusion_strategies": (0,), "plane_fitting": (0,)}
-"""The seeds of each table whose runs are committed finished (tables.sh trains seed 1 next)."""
+COMMITTED_SEEDS = {"losses": (0,), "fusion_strategies": (), "plane_fitting": ()}
+"""The seeds of each table whose runs are committed finished (run-issue41.sh trains the
+others); none: the table's first runs are still training, and its test waits for them."""
 
 
 def check_committed(module, text: str, curves: list[str]) -> None:
@@ -236,6 +237,9 @@ def check_committed(module, text: str, curves: list[str]) -> None:
 
 
 def committed_smoke(example, capsys, tmp_path, name: str):
+    if not COMMITTED_SEEDS[name]:
+        pytest.skip(f"{name}: no seed of its committed runs has finished yet "
+                    "(pretraining/ablations/run-issue41.sh trains them)")
     seeds = [str(s) for s in COMMITTED_SEEDS[name]]
     return smoke(example, capsys, tmp_path, name, "--seeds", *seeds)
 
