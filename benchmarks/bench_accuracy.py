@@ -33,6 +33,11 @@ protocol, with the scene's own camera), and the seconds each row took, for:
   census SGM's where valid) is nearer the truth (:func:`lsn.merging.fit.oracle`): the
   ceiling of its merge;
 - ``lsn.fuse + N steps``: with ``--adapt N`` (optional: slow);
+- ``S2D (Ma & Karaman), supervised ...`` and ``SINet (Uhrig et al.), supervised ...``: the
+  supervised depth-completion baselines of the paper's Table 1 (:mod:`lsn.completion`, the
+  shipped weights: fitted on the synthetic scenes' ground truth and real KITTI raw frames'
+  own scans by ``pretraining/completion/train.py``, never on KITTI ground truth) on the image
+  and the Lidar map;
 
 and, on the Lidar's own pixels (``@lidar``): the raw input Lidar against ``lsn.fuse``.
 
@@ -41,11 +46,16 @@ densities and seeds first) with a 95% two-stage bootstrap interval over scenes a
 (:mod:`lsn.intervals`), and its ratio to the best classical row with that ratio's interval: a
 row beats another only where the ratio's interval lies below 1. Then, with ``--per-scene``,
 a line per scene version and row (the mean over seeds). ``--json`` keeps every figure, and
-with ``--resume`` a run goes on where a stopped one left off.
+with ``--resume`` a run goes on where a stopped one left off. ``--rows`` runs only the named
+rows (a name, or the start of one: ``--rows S2D SINet``); with ``--resume`` they are added to
+the records of the JSON that lack them, every other figure kept as it is (a row added to a
+run that was made once, without running the rest again).
 
     python benchmarks/bench_accuracy.py --split report --seeds 0 1 2 --per-scene \
         --json docs/accuracy-report.json --out docs/accuracy.md
     python benchmarks/bench_accuracy.py --split tune --scenes cones venus --adapt 8
+    python benchmarks/bench_accuracy.py --split report --scenes kitti2015_scans --real-lines 64 \
+        --rows S2D SINet --resume --json docs/accuracy-report-drives.json --per-scene
     python benchmarks/bench_accuracy.py --synthetic 2 --size 64 128   # no shared data needed
 """
 
@@ -55,6 +65,7 @@ import argparse
 import json
 import sys
 import time
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -66,6 +77,7 @@ import vpp  # beside this script: the peer's virtual patterns
 from lsn.classical.census_sgm import census_sgm
 from lsn.classical.ip_basic import ip_basic
 from lsn.classical.sgbm import sgbm
+from lsn.completion import create_completion
 from lsn.intervals import bootstrap_means, interval, point_mean
 from lsn.merging.fit import oracle
 from lsn.io import to_uint8
@@ -92,8 +104,53 @@ OTHER_MERGE = ("lsn.fuse, merge=\"confidence\" (the rule)" if MERGE != "confiden
                else "lsn.fuse, merge=\"learned\"")
 """lsn.fuse with the merge that is not its default."""
 LSN_ROWS = ("lsn stereo-only", "lsn network", "lsn.fuse", OTHER_MERGE, ORACLE)
+S2D_ROW = "S2D (Ma & Karaman), supervised on synthetic ground truth + KITTI raw scans"
+SINET_ROW = "SINet (Uhrig et al.), supervised on synthetic ground truth + KITTI raw scans"
+COMPLETION_ROWS = {S2D_ROW: "s2d", SINET_ROW: "sinet"}
+"""The supervised depth-completion rows (the paper's Table 1's S2D and SINet) -> their
+:mod:`lsn.completion` network, with the shipped weights (not KITTI ground truth: see
+``lsn/weights/<network>.json``)."""
 NO_LIDAR_ROWS = ("SGBM", "SGBM, left-right checked", "census SGM", "lsn stereo-only")
 """Rows that never read the Lidar: run once per scene and range, shared by its versions."""
+
+
+def all_rows(adapt: int = 0) -> tuple[str, ...]:
+    """Every row :func:`run_scene` makes, in its order."""
+    return (CLASSICAL_ROWS + LSN_ROWS + ((f"lsn.fuse + {adapt} steps",) if adapt else ())
+            + tuple(COMPLETION_ROWS))
+
+
+def select_rows(names: list[str], adapt: int = 0) -> list[str]:
+    """The rows ``names`` name: each a row's whole name, or else the start of one or more
+    (``"S2D"``), in :func:`all_rows`' order.
+
+    Raises:
+        ValueError: a name that names no row (listing them).
+    """
+    rows = all_rows(adapt)
+    chosen = set()
+    for name in names:
+        found = [r for r in rows if r == name] or [r for r in rows if r.startswith(name)]
+        if not found:
+            raise ValueError(f"--rows: {name!r} names no row; rows: " + "; ".join(rows))
+        chosen.update(found)
+    return [r for r in rows if r in chosen]
+
+
+@lru_cache(maxsize=None)
+def completion_network(name: str) -> torch.nn.Module:
+    """A completion network with its shipped weights, loaded once."""
+    return create_completion(name, pretrained=True)
+
+
+def complete(name: str, left: np.ndarray, lidar: np.ndarray) -> np.ndarray:
+    """The dense disparity (px) that completion network ``name`` makes of the image and the
+    Lidar map."""
+    image = np.repeat(left[..., None], 3, axis=-1) if left.ndim == 2 else left
+    image = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float() / 255.0
+    with torch.no_grad():
+        out = completion_network(name)(image, torch.from_numpy(lidar)[None, None].float())
+    return out[0, 0].numpy()
 
 
 def scores(pred: np.ndarray, scene: Any, mask: np.ndarray | None = None
@@ -129,11 +186,11 @@ def _timed(fn: Callable[[], np.ndarray]) -> tuple[np.ndarray, float]:
     return out, time.perf_counter() - start
 
 
-def run_scene(scene: Any, adapt: int, shared: dict | None = None, progress: bool = False
-              ) -> dict[str, dict[str, Any]]:
-    """Every row for one scene version: row -> ``{"all": {...}, "noc": {...} | None,
-    "seconds": s}`` (``lsn.fuse`` also ``"lidar"``: bad-3 of the raw Lidar and of the fusion
-    on the Lidar's pixels).
+def run_scene(scene: Any, adapt: int, shared: dict | None = None, progress: bool = False,
+              only: list[str] | None = None) -> dict[str, dict[str, Any]]:
+    """Every row for one scene version (``only``: those rows alone): row -> ``{"all": {...},
+    "noc": {...} | None, "seconds": s}`` (``lsn.fuse`` also ``"lidar"``: bad-3 of the raw
+    Lidar and of the fusion on the Lidar's pixels).
 
     ``shared`` caches the rows that never read the Lidar (:data:`NO_LIDAR_ROWS`), by scene and
     range, across the versions of a scene: pass the same dict for all of them.
@@ -148,7 +205,9 @@ def run_scene(scene: Any, adapt: int, shared: dict | None = None, progress: bool
     d = choose_range(16, scene.gt.shape, lidar=lidar if has_lidar else None, left=left,
                      right=right).max_disparity
 
-    def add(name: str, fn: Callable[[], np.ndarray]) -> np.ndarray:
+    def add(name: str, fn: Callable[[], np.ndarray]) -> np.ndarray | None:
+        if only is not None and name not in only:
+            return None
         key = (scene.name.partition("@")[0], name, d)
         if name in NO_LIDAR_ROWS and key in shared:
             pred, seconds = shared[key]
@@ -206,19 +265,24 @@ def run_scene(scene: Any, adapt: int, shared: dict | None = None, progress: bool
                                        return_details=True, progress=False).network)
     details: dict[str, Any] = {}
 
-    def fuse_with_details() -> np.ndarray:
-        details["result"] = lsn.fuse(left, right, **given, progress=False, return_details=True)
-        return details["result"].disparity
+    def fuse_with_details() -> Any:  # lsn.fuse's row runs it, the oracle reuses it
+        if "result" not in details:
+            details["result"] = lsn.fuse(left, right, **given, progress=False,
+                                         return_details=True)
+        return details["result"]
 
-    fused = add("lsn.fuse", fuse_with_details)
+    fused = add("lsn.fuse", lambda: fuse_with_details().disparity)
     add(OTHER_MERGE, lambda: lsn.fuse(left, right, **given, progress=False,
                                       merge="confidence" if MERGE != "confidence" else "learned"))
-    add(ORACLE, lambda: oracle(details["result"].network, details["result"].classical, scene.gt))
+    add(ORACLE, lambda: oracle(fuse_with_details().network, fuse_with_details().classical,
+                               scene.gt))
     if adapt:
         add(f"lsn.fuse + {adapt} steps", lambda: lsn.fuse(left, right, **given,
                                                           adapt_steps=adapt,
                                                           progress=progress))
-    if has_lidar:
+    for row, network in COMPLETION_ROWS.items():
+        add(row, lambda network=network: complete(network, left, lidar))
+    if has_lidar and fused is not None:
         on_lidar = lidar > 0
         raw, ours = scores(lidar, scene, on_lidar)["all"], scores(fused, scene, on_lidar)["all"]
         rows["lsn.fuse"]["lidar"] = {"lidar bad3": raw["bad3"], "fuse bad3": ours["bad3"],
@@ -260,7 +324,7 @@ def _values(records: list[Record], rows: list[str], region: str, metric: str
 def _lidar_values(records: list[Record], key: str) -> dict[str, dict[object, float]]:
     out: dict[str, dict[object, list[float]]] = {}
     for record in records:
-        figure = record["rows"]["lsn.fuse"].get("lidar", {}).get(key)
+        figure = record["rows"].get("lsn.fuse", {}).get("lidar", {}).get(key)
         if figure is not None and np.isfinite(figure):
             out.setdefault(_unit(record), {}).setdefault(record["seed"], []).append(figure)
     return {scene: {seed: float(np.mean(v)) for seed, v in seeds.items()}
@@ -295,11 +359,13 @@ def summary_table(records: list[Record], draws: int = 2000) -> tuple[str, dict[s
             continue
         means = bootstrap_means(values, draws=draws)
         best = min((r for r in CLASSICAL_ROWS if r in rows),
-                   key=lambda r: point_mean(values, r))
+                   key=lambda r: point_mean(values, r), default=None)
         for r in rows:
             mean = point_mean(values, r)
             low, high = interval(means[r])
             cells[r].append(_cell(mean, low, high, "{:.3f}" if metric == "epe" else "{:.4f}"))
+            if best is None:  # no classical row run (--rows): no ratio
+                continue
             ratio_low, ratio_high = interval(means[r] / means[best])
             figures[(region, metric, r)] = {
                 "mean": mean, "low": low, "high": high, "best": best,
@@ -329,9 +395,10 @@ def verdicts(records: list[Record], figures: dict[str, Any], draws: int = 2000) 
         return (f"- {name} / best classical row ({f['best']}), mean {region} {metric}: "
                 f"{f['ratio']:.2f}x [{f['ratio_low']:.2f}, {f['ratio_high']:.2f}]: {verdict}")
 
-    lines = [said("lsn.fuse"), said("lsn.fuse", "noc"), said("lsn.fuse", "all", "d1"),
-             said("lsn.fuse", "all", "epe")]
     rows = list(records[0]["rows"])
+    lines = [said("lsn.fuse"), said("lsn.fuse", "noc"), said("lsn.fuse", "all", "d1"),
+             said("lsn.fuse", "all", "epe")] if "lsn.fuse" in rows else []
+    lines += [said(row) for row in COMPLETION_ROWS if row in rows]
     for name, other in (("lsn stereo-only", "census SGM"), ("lsn.fuse", "lsn network"),
                         ("lsn.fuse", OTHER_MERGE), ("lsn.fuse", ORACLE)):
         if name not in rows or other not in rows:  # records of a run before the row was
@@ -353,9 +420,11 @@ def verdicts(records: list[Record], figures: dict[str, Any], draws: int = 2000) 
         lines.append(f"- at the Lidar's pixels, lsn.fuse / raw Lidar, mean bad-3: "
                      f"{point_mean(pair, 'fuse'):.4f} / {point_mean(pair, 'lidar'):.4f} = "
                      f"{ratio:.2f}x [{low:.2f}, {high:.2f}]")
-    seconds = [rec["rows"]["lsn.fuse"]["seconds"] for rec in records]
-    lines.append(f"- lsn.fuse seconds per scene version: mean {np.mean(seconds):.1f}, max "
-                 f"{np.max(seconds):.1f}")
+    seconds = [rec["rows"]["lsn.fuse"]["seconds"] for rec in records
+               if "lsn.fuse" in rec["rows"]]
+    if seconds:
+        lines.append(f"- lsn.fuse seconds per scene version: mean {np.mean(seconds):.1f}, max "
+                     f"{np.max(seconds):.1f}")
     return lines
 
 
@@ -472,16 +541,17 @@ def paper_table(records: list[Record], draws: int = 2000) -> str:
         return float(np.mean(found)) if found else float("nan")
 
     d1 = {row: values(row, "all", "d1") for row in rows}
-    best = min((r for r in CLASSICAL_ROWS if r in rows), key=lambda r: frame_mean(d1[r]))
+    best = min((r for r in CLASSICAL_ROWS if r in rows), key=lambda r: frame_mean(d1[r]),
+               default=None)
     means = frame_bootstrap(d1, draws)
     frames = len(scans)
     lines = [f"{frames} frames of {len({r['group'] for r in scans})} drives, the real scan (64 "
              "beams) as the input; all pixels with ground truth (disp_occ_0); > N px by KITTI's "
              "rule (more than N px and 5%); > 3 px [95% interval over drives]; ratio to the best "
-             f"classical row ({best}) [95% paired interval]", "",
+             f"classical row ({best or 'none run'}) [95% paired interval]", "",
              "| row | Abs Rel | > 2 px | > 3 px | > 5 px | delta < 1.25 | density | D1 cars | "
              "D1 elsewhere | > 3 px / best classical |", "|" + " --- |" * 10]
-    lidar = [r["rows"]["lsn.fuse"].get("lidar", {}) for r in scans]
+    lidar = [r["rows"].get("lsn.fuse", {}).get("lidar", {}) for r in scans]
     lidar = [x for x in lidar if "lidar" in x]
     if lidar:
         cells = [np.mean([x["lidar"][m] for x in lidar]) for m in
@@ -500,13 +570,17 @@ def paper_table(records: list[Record], draws: int = 2000) -> str:
                 cells.append(_cell(mean))
             if (region, metric) == ("all", "delta1"):
                 cells.append("100%")
+        if best is None:
+            lines.append(f"| {row} | " + " | ".join(cells) + " | n/a |")
+            continue
         low, high = interval(means[row] / means[best])
         ratio = frame_mean(d1[row]) / frame_mean(d1[best])
         lines.append(f"| {row} | " + " | ".join(cells)
                      + f" | {_cell(ratio, low, high, '{:.2f}')}x |")
     lines.append("")
     for name, other in (("lsn.fuse", best), ("lsn.fuse", "lsn network"),
-                        ("lsn.fuse", OTHER_MERGE), ("lsn.fuse", ORACLE)):
+                        ("lsn.fuse", OTHER_MERGE), ("lsn.fuse", ORACLE),
+                        *((row, "lsn.fuse") for row in COMPLETION_ROWS)):
         if name in rows and other in rows:
             low, high = interval(means[name] / means[other])
             ratio = frame_mean(d1[name]) / frame_mean(d1[other])
@@ -615,24 +689,39 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--resume", action="store_true",
                         help="with --json: keep its records and run only the missing ones")
     parser.add_argument("--out", default=None, help="also write the table to this file")
+    parser.add_argument("--rows", nargs="+", default=None,
+                        help="run only these rows (a name or the start of one, e.g. S2D SINet); "
+                        "with --resume, added to the records of --json that lack them")
     parser.add_argument("--before", default=None,
                         help="the --json of an earlier run: also a table of each row's bad-3 "
                         "before and after, with the ratio's paired interval")
     args = parser.parse_args(argv)
+    only = None
+    if args.rows is not None:
+        try:
+            only = select_rows(args.rows, args.adapt)
+        except ValueError as error:
+            parser.error(str(error))
     torch.set_num_threads(args.threads)
     records: list[Record] = []
     if args.resume and args.json and Path(args.json).is_file():
         records = json.loads(Path(args.json).read_text())
-    done = {(r["version"], r["seed"]) for r in records}
+    done = {(r["version"], r["seed"]): r for r in records}
     for versions in _scene_versions(args):
         shared: dict = {}
         for scene in versions:
-            if (scene.name, scene.seed) in done:
-                continue
-            rows = run_scene(scene, args.adapt, shared)
-            records.append({"scene": scene.name.partition("@")[0], "version": scene.name,
-                            "seed": scene.seed, "rows": rows,
-                            "group": getattr(scene, "group", None)})
+            record = done.get((scene.name, scene.seed))
+            if record is not None:  # judged before: only the asked rows it lacks
+                missing = [r for r in only if r not in record["rows"]] if only else []
+                if not missing:
+                    continue
+                rows = run_scene(scene, args.adapt, shared, only=missing)
+                record["rows"].update(rows)
+            else:
+                rows = run_scene(scene, args.adapt, shared, only=only)
+                records.append({"scene": scene.name.partition("@")[0], "version": scene.name,
+                                "seed": scene.seed, "rows": rows,
+                                "group": getattr(scene, "group", None)})
             print(f"{scene.name} seed {scene.seed}: " + ", ".join(
                 f"{k} {v['all']['bad3']:.4f}" for k, v in rows.items()), file=sys.stderr,
                 flush=True)

@@ -153,11 +153,15 @@ def _describe(payload: Any) -> str:
     return type(payload).__name__
 
 
-def _read_safetensors(path: Path) -> Weights:
+def read_tensors(path: Path, beside: str) -> tuple[dict[str, Tensor], Path]:
+    """The tensors of the safetensors file ``path`` and the path of the JSON beside it,
+    which must exist (``beside`` names what it holds in the error: "the model spec").
+
+    Raises:
+        CheckpointError: ``path`` or its JSON is missing, or ``path`` is damaged.
+    """
     from safetensors import SafetensorError
     from safetensors.torch import load_file
-
-    from lsn.build import model_spec
 
     meta_path = path.with_suffix(".json")
     if not path.is_file():
@@ -168,8 +172,15 @@ def _read_safetensors(path: Path) -> Weights:
         raise CheckpointError(f"weights {str(path)!r} are damaged or not safetensors "
                               f"({' '.join(str(error).split())[:200]})") from None
     if not meta_path.is_file():
-        raise CheckpointError(f"weights {str(path)!r}: the model spec beside them "
+        raise CheckpointError(f"weights {str(path)!r}: {beside} beside them "
                               f"({meta_path.name}) is missing")
+    return state_dict, meta_path
+
+
+def _read_safetensors(path: Path) -> Weights:
+    from lsn.build import model_spec
+
+    state_dict, meta_path = read_tensors(path, "the model spec")
     try:
         meta = json.loads(meta_path.read_text())
         if meta.get("format") != WEIGHTS_FORMAT:

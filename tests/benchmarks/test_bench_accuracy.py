@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import re
 
+import pytest
+
 from bench_loader import load_bench as load_script
 
 
@@ -21,7 +23,7 @@ def test_the_summary_has_every_row_with_intervals_and_verdicts(tmp_path):
     text = bench.main(args)
     assert out.read_text().startswith("Made by `python benchmarks/bench_accuracy.py --synthetic")
     assert text in out.read_text()
-    rows = bench.CLASSICAL_ROWS + bench.LSN_ROWS
+    rows = bench.CLASSICAL_ROWS + bench.LSN_ROWS + tuple(bench.COMPLETION_ROWS)
     lines = text.splitlines()
     summary = [line for line in lines if line.startswith("| ") and line.count(" | ") == 7
                and not line.startswith(("| row", "| scene", "| synthetic", "| ---"))]
@@ -105,3 +107,63 @@ def test_the_papers_table_1_side_by_side():
     assert "| input Lidar, at its own pixels | 0.0500 | 0.0600 | 0.0450 |" in text
     assert "| LidarStereoNet, stereo + Lidar | 0.0350 | 0.0287 | 0.0198 |" in text
     assert bench.paper_table(records[:0] + [{**records[0], "group": None}]) == ""
+
+
+def summary_lines(text: str) -> dict[str, list[str]]:
+    """The summary table's lines by row: their cells."""
+    return {line.split(" | ")[0][2:]: line.split(" | ") for line in text.splitlines()
+            if line.startswith("| ") and line.count(" | ") == 7
+            and not line.startswith(("| row", "| scene", "| ---"))}
+
+
+def test_rows_runs_only_the_named_rows_and_adds_them_to_a_kept_run(tmp_path):
+    bench = load_bench()
+    kept = tmp_path / "accuracy.json"
+    base = ["--synthetic", "2", "--size", "64", "160", "--threads", "1", "--draws", "100",
+            "--json", str(kept)]
+    first = bench.main(base + ["--rows", "nearest fill", "SGBM"])
+    records = json.loads(kept.read_text())
+    assert [list(r["rows"]) for r in records] == [["nearest fill", "SGBM"]] * 2
+    calls = []
+    run_scene = bench.run_scene
+
+    def spy(scene, adapt, shared=None, progress=False, only=None):
+        calls.append(only)
+        return run_scene(scene, adapt, shared, progress, only)
+
+    bench.run_scene = spy
+    second = bench.main(base + ["--rows", "IP-Basic", "nearest fill", "--resume"])
+    assert calls == [["IP-Basic"], ["IP-Basic"]]  # only what each record lacks
+    after = json.loads(kept.read_text())
+    assert [list(r["rows"]) for r in after] == [["nearest fill", "SGBM", "IP-Basic"]] * 2
+    assert [r["rows"]["SGBM"] for r in after] == [r["rows"]["SGBM"] for r in records]
+    old, new = summary_lines(first), summary_lines(second)
+    assert list(new) == ["nearest fill", "SGBM", "IP-Basic"]  # the added row at the end
+    for row in old:  # the kept rows' means and intervals as they were
+        assert new[row][1:6] == old[row][1:6]
+    calls.clear()
+    assert bench.main(base + ["--rows", "IP", "--resume"]) == second  # nothing left to run
+    assert calls == []
+    with pytest.raises(SystemExit):
+        bench.main(base + ["--rows", "no such row"])
+
+
+def test_row_names_select_a_whole_name_or_the_rows_that_start_so():
+    bench = load_bench()
+    assert bench.select_rows(["SGBM"]) == ["SGBM"]  # a whole name: not every SGBM row
+    assert bench.select_rows(["S2D", "SINet"]) == [bench.S2D_ROW, bench.SINET_ROW]
+    assert bench.select_rows(["VPP + census"]) == [
+        r for r in bench.CLASSICAL_ROWS if r.startswith("VPP + census")]
+    assert bench.select_rows(["lsn.fuse +"], adapt=4) == ["lsn.fuse + 4 steps"]
+    with pytest.raises(ValueError, match="'SGMB' names no row; rows: nearest fill; IP-Basic"):
+        bench.select_rows(["SGMB"])
+
+
+def test_the_completion_rows_alone_give_a_table_without_ratios(tmp_path):
+    bench = load_bench()
+    text = bench.main(["--synthetic", "1", "--size", "64", "160", "--threads", "1", "--draws",
+                       "50", "--rows", "S2D", "SINet"])
+    lines = summary_lines(text)
+    assert list(lines) == [bench.S2D_ROW, bench.SINET_ROW]
+    for cells in lines.values():
+        assert re.match(r"[\d.]+ \[", cells[2]) and cells[6] == "n/a"  # no classical row run
