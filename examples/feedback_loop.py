@@ -29,8 +29,8 @@ from typing import Sequence
 import torch
 
 from _ablation_cli import (ABLATIONS, NEUTRAL_START, NEUTRAL_WORDS, Committed,
-                           committed_options, curves_section, judge_committed, parse, publish,
-                           scale_from, train_and_judge)
+                           committed_options, curves_section, domain_section, judge_committed,
+                           parse, publish, scale_from, train_and_judge)
 from lsn.ablation import (METRICS, Row, RunRow, interval_ordering, interval_table, ordering,
                           row_run_spec, table)
 from lsn.build import build_filter
@@ -142,7 +142,7 @@ def judged_runs(args) -> tuple[str, list[str], str]:
     sections = [interval_table([*RUN_ROWS, VERIFIED], judged) + "\n\n" + note + " "
                 f"{VERIFIED.name}: the Full model's networks with a Verify pass at test "
                 f"(the loop kept at test; the rows above drop it, as the paper does).",
-                curves_section(COMMITTED, args),
+                domain_section(RUN_ROWS, judged), curves_section(COMMITTED, args),
                 cleaning_table(nets, scenes, args.eval_scale)]
     return caption, sections, interval_ordering(RUN_ROWS, judged)
 

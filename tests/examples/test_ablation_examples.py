@@ -159,6 +159,7 @@ def test_feedback_loop(example, capsys, tmp_path):
         assert found[row.name][len(METRICS):] == [f"{row.paper[m]:.4f}" for m in METRICS]
     assert re.search(r"^CPU scale: lidarstereonet-lite .*, 800 steps a row, .*seeds 0 1 2; "
                      r"judged on the 1 smoke scenes", text, re.M), text
+    assert "By kind of scene, > 3 px" in text
     for what in ("training loss (all terms)", "Lidar term L_l"):
         assert f"Learning curve, {what}" in text
     curve = table_rows(text, ["row"] + [f"{w * 100 + 1}-{w * 100 + 100}" for w in range(8)])
