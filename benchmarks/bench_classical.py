@@ -11,8 +11,9 @@ projected as the guidance, 375 x 1242, 192 disparities) it times, in one process
 - the default's left view by each backend, compiled (numba) and torch, in alternating calls
   (numba, torch, numba, ...: the machine's load falls on both alike), with the ratio of the
   medians; and stage by stage for each (census, cost volume, guidance, aggregation, both
-  winners, speckle filter: each stage's function timed by cProfile in one call; numba's
-  cost volume includes its census, its aggregation both winners);
+  winners, speckle filter: each stage's function timed by cProfile in one call; numba makes
+  each pixel's cost on the paths, never a volume: its aggregation holds that and both
+  winners);
 
 each the median of ``--repeats`` runs after a warm-up, with the ratio to SGBM's median, and
 the process's peak resident memory after each configuration (its growth is what the
@@ -100,13 +101,14 @@ def opencv_sgbm(max_disparity: int) -> cv2.StereoSGBM:
                                  0, 10, 100, 2, cv2.STEREO_SGBM_MODE_SGBM_3WAY)
 
 
-STAGES = {"census": ("census",), "cost volume": ("census_cost",), "guidance": ("guide",),
-          "aggregation": ("aggregate", "aggregate_and_pick"), "winners": ("winner",),
-          "speckle filter": ("_speckles",)}
+STAGES = {"census": ("census", "census_codes"), "cost volume": ("census_cost",),
+          "guidance": ("guidance",), "aggregation": ("aggregate", "match"),
+          "winners": ("winner",), "speckle filter": ("_speckles",)}
 """Stage -> the functions of lsn.classical.census_sgm (torch) and census_sgm_numba that do
-it (torch's ``census_cost`` calls ``census``: the cost volume's row is its time without the
-censuses'; numba's ``census_cost`` makes its own, and its ``aggregate_and_pick`` finds both
-winners)."""
+it; a stage's time leaves out the other stages' functions it calls (torch's
+``census_cost`` calls ``census``; numba's ``match`` makes its own censuses, and each pixel's
+cost on the paths, and finds both winners: its aggregation row holds the cost volume's
+work)."""
 
 
 def stages(matcher: CensusSGM, left: np.ndarray, right: np.ndarray, lidar: np.ndarray,
@@ -121,12 +123,14 @@ def stages(matcher: CensusSGM, left: np.ndarray, right: np.ndarray, lidar: np.nd
     profile.runcall(matcher, left, right, max_disparity, lidar)
     whole = time.perf_counter() - start
     stats = pstats.Stats(profile).stats  # (file, line, name) -> (cc, nc, tt, ct, callers)
-    out = {}
-    for stage, function in STAGES.items():
-        out[stage] = sum(ct for (path, _, name), (_, _, _, ct, _) in stats.items()
-                         if name in function and path.endswith(("census_sgm.py",
-                                                                 "census_sgm_numba.py")))
-    out["cost volume"] -= out["census"]
+    ours = {key: stage for key in stats for stage, names in STAGES.items()
+            if key[2] in names and key[0].endswith(("census_sgm.py", "census_sgm_numba.py"))}
+    out = dict.fromkeys(STAGES, 0.0)
+    for key, stage in ours.items():
+        out[stage] += stats[key][3]
+        for caller, (_, _, _, within) in stats[key][4].items():  # less it, from its caller's
+            if ours.get(caller, stage) != stage:
+                out[ours[caller]] -= within
     out["whole call (profiled)"] = whole
     return out
 

@@ -40,8 +40,9 @@ The cost, the penalties and the guidance are fixed-point: one unit of cost is
 (each ``L_r`` is at most ``C + P2``). Memory: ``H W D`` int16 cells for the cost (reused
 as the winners' workspace), as many for the aggregate (the right view reads it in place):
 a KITTI frame at 192 disparities about 0.4 GB, and the censuses as float32 signs, 62 x 4
-bytes a pixel per view (0.23 GB) while the cost is built (numba: the same two volumes, the
-censuses as 8 bytes a pixel; numba itself holds about 0.15 GB once loaded).
+bytes a pixel per view (0.23 GB) while the cost is built (numba: the aggregate alone, 0.18
+GB, each pixel's cost made where a path reaches it from the censuses as 8 bytes a pixel;
+numba itself holds about 0.15 GB once loaded).
 
 Example:
     >>> rng = np.random.default_rng(0)
@@ -192,30 +193,26 @@ class CensusSGM:
                           s.guidance_k if lidar is not None else 0.0, s.p2)
         penalties = round(s.p1 * unit), round(s.p2 * unit)
         grey = [_grey(x) for x in (left, right)]
+        guided = lidar is not None and s.guidance_k > 0
+        window = (s.census_height, s.census_width)
         with torch.inference_mode():
-            cost = self._cost(grey, count, unit)
-            if lidar is not None and s.guidance_k > 0:
-                guide(cost, torch.from_numpy(lidar).to(cost.device), s.guidance_k * unit,
-                      s.guidance_c)
             if self.backend == "numba":
-                _, disparity, confidence = _compiled().aggregate_and_pick(
-                    cost.numpy(), *penalties, s.paths)
+                hints = None if not guided else [x.numpy() for x in guidance(
+                    torch.from_numpy(lidar), count, s.guidance_k * unit, s.guidance_c)]
+                _, disparity, confidence = _compiled().match(*grey, count, unit, window,
+                                                             *penalties, s.paths, hints)
             else:
+                cost = census_cost(*(torch.from_numpy(g).to(self.device) for g in grey),
+                                   count, unit, window)
+                if guided:
+                    guide(cost, torch.from_numpy(lidar).to(cost.device), s.guidance_k * unit,
+                          s.guidance_c)
                 disparity, confidence = _torch_views(cost, *penalties, s.paths, both)
         d_left, d_right = [_speckles(d, s.speckle_window, s.speckle_range) for d in disparity]
         out = [self._result(d_left, d_right, confidence[0], "left")]
         if both:
             out.append(self._result(d_right, d_left, confidence[1], "right"))
         return out
-
-    def _cost(self, grey: list[np.ndarray], count: int, unit: int) -> Tensor:
-        """The census cost volume (H, W, count) int16 of the (H, W) float32 grey pair, by
-        the backend (on :attr:`device`; a NumPy array's memory on the CPU for numba)."""
-        window = (self.spec.census_height, self.spec.census_width)
-        if self.backend == "numba":
-            return torch.from_numpy(_compiled().census_cost(*grey, count, unit, window))
-        return census_cost(*(torch.from_numpy(g).to(self.device) for g in grey), count, unit,
-                           window)
 
     def _result(self, own: np.ndarray, other: np.ndarray, confidence: np.ndarray, side: str
                 ) -> ClassicalDisparity:
@@ -385,17 +382,27 @@ def census_cost(left: Tensor, right: Tensor, count: int, unit: int,
     return cost
 
 
-def guide(cost: Tensor, lidar: Tensor, height: float, width: float) -> None:
-    """Add the Lidar's guidance to ``cost`` (H, W, D) in place:
-    ``height (1 - exp(-(d - h)^2 / (2 width^2)))`` at each pixel with a point ``h > 0`` px."""
+def guidance(lidar: Tensor, count: int, height: float, width: float
+             ) -> tuple[Tensor, Tensor, Tensor]:
+    """The Lidar's guidance at its pixels: their rows and columns (P,) int64 (the pixels of
+    ``lidar`` (H, W) with a disparity ``h > 0`` px) and the extra cost (P, count) int16,
+    ``round(height (1 - exp(-(d - h)^2 / (2 width^2))))`` at disparity d (px)."""
     rows, cols = torch.nonzero(lidar > 0, as_tuple=True)
     hint = lidar[rows, cols].to(torch.float32)[:, None]
-    d = torch.arange(cost.shape[-1], device=cost.device, dtype=torch.float32)[None]
+    d = torch.arange(count, device=lidar.device, dtype=torch.float32)[None]
+    # in place, one (P, count) float32 temporary (a KITTI scan's at 192 disparities: 15 MB);
     # the exponent clamped at -30, where 1 - exp is 1 in float32 as it is below: the same
     # notch, without exp's slow path for the far disparities' large ones (half the time)
-    exponent = (-(d - hint) ** 2 / (2 * width ** 2)).clamp_min_(-30)
-    extra = height * (1 - torch.exp(exponent))
-    cost[rows, cols] += extra.round().to(torch.int16)
+    notch = (d - hint).square_().neg_().div_(2 * width ** 2).clamp_min_(-30).exp_()
+    extra = notch.neg_().add_(1).mul_(height).round_()
+    return rows, cols, extra.to(torch.int16)
+
+
+def guide(cost: Tensor, lidar: Tensor, height: float, width: float) -> None:
+    """Add the Lidar's :func:`guidance` to ``cost`` (H, W, D) int16 in place:
+    ``height (1 - exp(-(d - h)^2 / (2 width^2)))`` at each pixel with a point ``h > 0`` px."""
+    rows, cols, extra = guidance(lidar, cost.shape[-1], height, width)
+    cost[rows, cols] += extra
 
 
 def _step(prev: Tensor, cost: Tensor, p1: int, p2: int, out: Tensor, near: Tensor) -> None:

@@ -1,8 +1,8 @@
 """The census SGM of :mod:`lsn.classical.census_sgm` compiled for the CPU by numba: the
-census cost, the path aggregation and both views' winners, the same integers (cost and
+census cost, the path aggregation and both views' winners, the same integers (the
 aggregate, int16) and the same float32 disparities and confidences, bit for bit, as the
 torch code there, which stays the reference and the GPU path. :class:`CensusSGM` runs it on
-a CPU where numba is importable (its ``backend`` field); the grey images, the guidance, the
+a CPU where numba is importable (its ``backend`` field); the grey images, the guidance's notch, the
 speckle filter and the left-right check are the torch module's, shared.
 
 Each kernel runs over independent lines of the image, in parallel (``prange``) on as many
@@ -10,13 +10,14 @@ threads as torch uses (``torch.set_num_threads``, at most ``NUMBA_NUM_THREADS``)
 
 - :func:`census_codes`: each pixel's census as the bits of an unsigned 64-bit integer (the
   neighbours in the torch code's order, darker than the centre = 1), rows in parallel;
-- :func:`census_cost`: the cost volume, ``step`` times the popcount of two codes' XOR (the
-  Hamming distance the torch code gets from a GEMM of the censuses as signs), rows in
-  parallel;
-- :func:`aggregate_and_pick`: the vertical (and diagonal) paths down and up the image, blocks
-  of neighbouring columns (or diagonals) in parallel; then the horizontal paths a row per
+- :func:`match`: the vertical (and diagonal) paths down and up the image, blocks of
+  neighbouring columns (or diagonals) in parallel; then the horizontal paths a row per
   thread, and, while the row of ``S`` is in the cache, the winners of both views (the right
-  view's ``S_R(x, d) = S(x + d, d)`` read from the same row).
+  view's ``S_R(x, d) = S(x + d, d)`` read from the same row). A path makes each pixel's
+  cost where it reaches it (:func:`_pixel`: ``step`` times the popcount of two codes' XOR,
+  the Hamming distance the torch code gets from a GEMM of the censuses as signs, plus the
+  Lidar's guidance, kept for the Lidar's pixels only): the cost volume is never held, and
+  ``S`` is the matcher's one (H, W, D) volume.
 
 The recurrence is int16 arithmetic, as the torch code's (which never overflows:
 :func:`lsn.classical.census_sgm.cost_units`); the float32 winners are the same operations
@@ -76,11 +77,17 @@ class _Kernel:
         self.__doc__ = function.__doc__
 
     def __call__(self, *args):
-        threads = min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
-        if threads > 1 and not _forked:
+        threads = _threads()
+        if threads > 1:
             numba.set_num_threads(threads)
             return self.parallel(*args)
         return self.serial(*args)
+
+
+def _threads() -> int:
+    """The threads a kernel runs on: torch's (at most ``NUMBA_NUM_THREADS``), 1 in a forked
+    child."""
+    return 1 if _forked else min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)
 
 
 @intrinsic
@@ -126,32 +133,27 @@ def census_codes(grey: np.ndarray, height: int, width: int) -> np.ndarray:
     return out
 
 
-@_Kernel
-def _cost(left: np.ndarray, right: np.ndarray, step: int, unit: int, out: np.ndarray) -> None:
-    """(H, W) uint64 codes of both views -> ``out`` (H, W, D) int16 ``step * popcount(
-    left(x) ^ right(x - d))``, ``unit`` where ``x - d < 0``."""
-    h, w = left.shape
-    count = out.shape[2]
-    for y in prange(h):
-        for x in range(w):
-            code = left[y, x]
-            inside = min(count, x + 1)
-            for d in range(inside):
-                out[y, x, d] = step * _popcount(code ^ right[y, x - d])
-            for d in range(inside, count):
-                out[y, x, d] = unit
-
-
-def census_cost(left: np.ndarray, right: np.ndarray, count: int, unit: int,
-                window: tuple[int, int]) -> np.ndarray:
-    """The census matching cost volume of two (H, W) float32 grey images: (H, W, count)
-    int16, equal to :func:`lsn.classical.census_sgm.census_cost` (``unit`` int16 steps per
-    unit of cost, ``window`` the census's (height, width) in px)."""
-    codes = [census_codes(g, *window) for g in (left, right)]
-    # NumPy's large arrays get huge pages (numba's would fault in 4 KB pages: 0.1 s a volume)
-    out = np.empty(left.shape + (count,), np.int16)
-    _cost(*codes, unit // census_bits(*window), unit, out)
-    return out
+@njit(cache=True)
+def _pixel(left: np.ndarray, right: np.ndarray, y: int, x: int, step: int, unit: int,
+           index: np.ndarray, extra: np.ndarray, out: np.ndarray) -> None:
+    """Pixel (y, x)'s cost ``C`` (D,) int16 to ``out``, made from the (H, W) uint64 census
+    codes of both views: ``step * popcount(left(x) ^ right(x - d))``, ``unit`` where
+    ``x - d < 0``, plus the guidance ``extra[index[y, x]]`` (D,) int16 where the pixel has a
+    Lidar point (``index`` (H, W) int32, -1 where not): the torch code's
+    :func:`lsn.classical.census_sgm.census_cost` with :func:`~lsn.classical.census_sgm.guide`
+    added, one pixel of it."""
+    n = out.shape[0]
+    code, row = left[y, x], right[y]
+    inside = min(n, x + 1)
+    step16 = _I16(step)
+    for d in range(inside):
+        out[d] = _I16(_popcount(code ^ row[x - d])) * step16
+    for d in range(inside, n):
+        out[d] = unit
+    k = index[y, x]
+    if k >= 0:
+        for d in range(n):
+            out[d] = _I16(out[d] + extra[k, d])
 
 
 @njit(cache=True)
@@ -181,36 +183,44 @@ def _step(prev: np.ndarray, least: int, cost: np.ndarray, p1: int, p2: int,
 
 
 @_Kernel
-def _down_and_up(cost: np.ndarray, total: np.ndarray, p1: int, p2: int, shift: int) -> None:
+def _down_and_up(left: np.ndarray, right: np.ndarray, step: int, unit: int, index: np.ndarray,
+                 extra: np.ndarray, total: np.ndarray, p1: int, p2: int, shift: int,
+                 threads: int) -> None:
     """Add the ``L_r`` of the two paths along (1, ``shift``) and (-1, ``-shift``) (rows down
-    and up the image; ``shift`` 0: vertical, +-1: diagonal) of ``cost`` (H, W, D) int16 to
-    ``total`` (H, W, D) int16, in place.
+    and up the image; ``shift`` 0: vertical, +-1: diagonal) to ``total`` (H, W, D) int16, in
+    place, each pixel's cost made where the path down reaches it (:func:`_pixel`, of the
+    codes ``left``, ``right`` and the guidance ``index``, ``extra``) and kept for the path up.
 
     A path's lines are ``u``, its pixels ``(y, u + shift * y)`` in the image; blocks of
-    :data:`LINES` neighbouring lines are stepped together, a block per iteration in parallel
-    (a block's pixels of one row are neighbours in memory). A line's buffers are zeros until
+    :data:`LINES` neighbouring lines are stepped together, every ``threads``-th block on a
+    thread (a block's pixels of one row are neighbours in memory). A line's buffers are zeros until
     it enters the image, read as the neighbour of a border pixel (where it starts:
     ``L_r = C``)."""
-    h, w, n = cost.shape
+    h, w, n = total.shape
     first = -(h - 1) if shift > 0 else 0  # the lines that cross the image, first to last
     last = w - 1 + (h - 1 if shift < 0 else 0)
-    for block in prange((last - first + LINES) // LINES):
-        start = first + block * LINES
+    blocks = (last - first + LINES) // LINES
+    for chunk in prange(threads):  # a thread's blocks, with its buffers
         lines = np.empty((2, LINES, n), np.int16)  # [step parity, line, d]
         least = np.empty((2, LINES), np.int64)
-        for r in range(2):  # down, then up
-            lines[:] = 0
-            least[:] = 0
-            for k in range(h):
-                y = k if r == 0 else h - 1 - k
-                old, new = k % 2, 1 - k % 2
-                for j in range(LINES):
-                    x = start + j + shift * y
-                    if 0 <= x < w:
-                        least[new, j] = _step(lines[old, j], least[old, j], cost[y, x], p1, p2,
-                                              lines[new, j])
-                        for d in range(n):
-                            total[y, x, d] += lines[new, j, d]
+        costs = np.empty((h, LINES, n), np.int16)  # the block's C, made down, read up
+        for block in range(chunk, blocks, threads):
+            start = first + block * LINES
+            for r in range(2):  # down, then up
+                lines[:] = 0
+                least[:] = 0
+                for k in range(h):
+                    y = k if r == 0 else h - 1 - k
+                    old, new = k % 2, 1 - k % 2
+                    for j in range(LINES):
+                        x = start + j + shift * y
+                        if 0 <= x < w:
+                            if r == 0:
+                                _pixel(left, right, y, x, step, unit, index, extra, costs[y, j])
+                            least[new, j] = _step(lines[old, j], least[old, j], costs[y, j],
+                                                  p1, p2, lines[new, j])
+                            for d in range(n):
+                                total[y, x, d] += lines[new, j, d]
 
 
 @njit(cache=True)
@@ -248,62 +258,87 @@ def _pick(costs: np.ndarray) -> tuple[np.float32, np.float32]:
 
 
 @_Kernel
-def _rows(cost: np.ndarray, total: np.ndarray, p1: int, p2: int, disparity: np.ndarray,
-          confidence: np.ndarray) -> None:
-    """Add the horizontal paths' ``L_r`` of ``cost`` (H, W, D) int16 to ``total`` (H, W, D)
-    int16 in place, a row per iteration in parallel, and write the winners of ``S`` where it
-    is complete, on the way back from right to left: column x's (the left view's, to
-    ``disparity[0]``, ``confidence[0]``, (2, H, W) float32), and the right view's at x
-    (``S(x + d, d)``, INT16_MAX past the image; to ``[1]``)."""
-    h, w, n = cost.shape
-    for y in prange(h):
+def _rows(left: np.ndarray, right: np.ndarray, step: int, unit: int, index: np.ndarray,
+          extra: np.ndarray, total: np.ndarray, p1: int, p2: int, disparity: np.ndarray,
+          confidence: np.ndarray, threads: int) -> None:
+    """Add the horizontal paths' ``L_r`` to ``total`` (H, W, D) int16 in place (each
+    pixel's cost made by :func:`_pixel` left to right and kept for the way back), every
+    ``threads``-th row on a thread, and write the winners of ``S`` where it is complete, on
+    the way back from right to left: column x's (the left view's, to ``disparity[0]``,
+    ``confidence[0]``, (2, H, W) float32), and the right view's at x (``S(x + d, d)``,
+    INT16_MAX past the image; to ``[1]``)."""
+    h, w, n = total.shape
+    for chunk in prange(threads):  # a thread's rows, with its buffers
         lines = np.empty((2, n), np.int16)
         view = np.empty(n, np.int16)
-        for r in range(2):  # left to right, then right to left
-            lines[0] = 0  # before the border: L_r = C
-            least = 0
-            for i in range(w):
-                x = i if r == 0 else w - 1 - i
-                out = lines[1 - i % 2]
-                least = _step(lines[i % 2], least, cost[y, x], p1, p2, out)
-                for d in range(n):
-                    total[y, x, d] += out[d]
-                if r == 1:
-                    disparity[0, y, x], confidence[0, y, x] = _pick(total[y, x])
-                    for d in range(min(n, w - x)):
-                        view[d] = total[y, x + d, d]
-                    view[w - x:] = INT16_MAX
-                    disparity[1, y, x], confidence[1, y, x] = _pick(view)
+        costs = np.empty((w, n), np.int16)  # the row's C, made left to right, read back
+        for y in range(chunk, h, threads):
+            for r in range(2):  # left to right, then right to left
+                lines[0] = 0  # before the border: L_r = C
+                least = 0
+                for i in range(w):
+                    x = i if r == 0 else w - 1 - i
+                    out = lines[1 - i % 2]
+                    if r == 0:
+                        _pixel(left, right, y, x, step, unit, index, extra, costs[x])
+                    least = _step(lines[i % 2], least, costs[x], p1, p2, out)
+                    for d in range(n):
+                        total[y, x, d] += out[d]
+                    if r == 1:
+                        disparity[0, y, x], confidence[0, y, x] = _pick(total[y, x])
+                        for d in range(min(n, w - x)):
+                            view[d] = total[y, x + d, d]
+                        view[w - x:] = INT16_MAX
+                        disparity[1, y, x], confidence[1, y, x] = _pick(view)
 
 
-def aggregate_and_pick(cost: np.ndarray, p1: int, p2: int, paths: int
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``S = sum_r L_r`` over ``paths`` (4 or 8) paths of ``cost`` (H, W, D) int16 with the
-    penalties ``p1``, ``p2`` (int16 steps), and both views' winners.
+def match(left: np.ndarray, right: np.ndarray, count: int, unit: int,
+          window: tuple[int, int], p1: int, p2: int, paths: int,
+          hints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The census SGM of two (H, W) float32 grey images over ``count`` disparities: the
+    census cost (``unit`` int16 steps a unit of cost, ``window`` the census's (height,
+    width) in px) plus the guidance ``hints`` (rows, cols (P,) int and their extra cost
+    (P, count) int16, :func:`lsn.classical.census_sgm.guidance`; None: none), aggregated as
+    ``S = sum_r L_r`` over ``paths`` (4 or 8) paths with the penalties ``p1``, ``p2`` (int16
+    steps), and both views' winners. The cost is made where a path reaches a pixel, from
+    the censuses' codes (8 bytes a pixel a view), never held as a volume: ``S`` is the one
+    (H, W, D) volume.
 
     Returns:
-        ``S`` (H, W, D) int16, equal to :func:`lsn.classical.census_sgm.aggregate`;
+        ``S`` (H, W, count) int16, equal to :func:`lsn.classical.census_sgm.aggregate` of
+        :func:`~lsn.classical.census_sgm.census_cost` with the guidance added;
         disparity (2, H, W) float32 px (left view, right view; NaN where not kept) and
         confidence (2, H, W) float32 in [0, 1], equal to
         :func:`lsn.classical.census_sgm.winner` of ``S`` and of its right view.
 
     Raises:
-        InputError: ``cost`` not (H, W, D) int16 with 2 <= D < 2^15, or ``paths`` not 4 or
-            8.
+        InputError: ``count`` not in [2, 2^15), ``paths`` not 4 or 8, or ``hints`` not
+            (P,), (P,), (P, count) int16.
     """
-    if not (isinstance(cost, np.ndarray) and cost.dtype == np.int16 and cost.ndim == 3
-            and 2 <= cost.shape[2] <= INT16_MAX):
-        raise InputError(f"cost: expected an (H, W, D) int16 array with 2 <= D < 2^15, got "
-                         f"{getattr(cost, 'dtype', type(cost).__name__)} of shape "
-                         f"{getattr(cost, 'shape', None)}")
+    if not 2 <= count <= INT16_MAX:
+        raise InputError(f"count: expected 2 <= count < 2^15 disparities, got {count!r}")
     if paths not in (4, 8):
         raise InputError(f"paths: expected 4 or 8, got {paths!r}")
-    cost = np.ascontiguousarray(cost)
-    h, w, _ = cost.shape
-    total = np.zeros(cost.shape, np.int16)  # calloc's pages, zero already
+    h, w = left.shape
+    index = np.full((h, w), -1, np.int32)
+    extra = np.zeros((0, count), np.int16)
+    if hints is not None:
+        rows, cols, extra = (np.asarray(x) for x in hints)
+        if extra.dtype != np.int16 or extra.shape != (len(rows), count) or \
+                len(cols) != len(rows):
+            raise InputError(f"hints: expected rows, cols (P,) and an extra cost (P, {count}) "
+                             f"int16, got shapes {rows.shape}, {cols.shape}, {extra.shape} "
+                             f"({extra.dtype})")
+        index[rows, cols] = np.arange(len(rows), dtype=np.int32)
+        extra = np.ascontiguousarray(extra)
+    codes = [census_codes(g, *window) for g in (left, right)]
+    step = unit // census_bits(*window)
+    total = np.zeros((h, w, count), np.int16)  # calloc's pages, zero already
     disparity = np.empty((2, h, w), np.float32)
     confidence = np.empty((2, h, w), np.float32)
+    options = step, unit, index, extra, total, int(p1), int(p2)
     for shift in (0, 1, -1) if paths == 8 else (0,):
-        _down_and_up(cost, total, int(p1), int(p2), shift)
-    _rows(cost, total, int(p1), int(p2), disparity, confidence)
+        _down_and_up(*codes, *options, shift, _threads())
+    _rows(*codes, *options, disparity, confidence, _threads())
     return total, disparity, confidence

@@ -58,46 +58,71 @@ def assert_same_views(got: list, want: list) -> None:
                                           err_msg=f"{side} view, {name}")
 
 
-@pytest.mark.parametrize("h, w, count, window", [
-    (5, 7, 3, (1, 3)),     # 2 bits, a width below the count's reach
-    (6, 37, 9, (3, 5)),    # odd width, 14 bits
-    (9, 70, 17, (7, 9)),   # 62 bits, the most an odd window holds
-    (4, 13, 13, (9, 7)),   # every disparity up to the width
-])
-def test_the_census_cost_is_the_torch_cost(h, w, count, window):
-    rng = np.random.default_rng(h * w)
-    # few grey levels: many ties (equal is not darker), and random ones
-    left = rng.integers(0, 4, (h, w)).astype(np.float32)
-    right = (rng.random((h, w)) * 255).astype(np.float32)
-    bits = window[0] * window[1] - 1
-    for unit in (bits, 5 * bits):
-        got = numba_sgm.census_cost(left, right, count, unit, window)
-        want = census_cost(torch.from_numpy(left), torch.from_numpy(right), count, unit, window)
-        assert got.dtype == np.int16 and got.shape == (h, w, count)
-        np.testing.assert_array_equal(got, want.numpy())
-    assert (got[:, 0, 1:] == unit).all()  # x - d outside the right image: one unit
+def torch_aggregate(grey: list[np.ndarray], count: int, unit: int, window: tuple[int, int],
+                    p1: int, p2: int, paths: int, lidar: np.ndarray | None = None,
+                    notch: tuple[float, float] = (0.0, 1.0)) -> np.ndarray:
+    """The torch code's S: its census cost, the guidance of ``lidar`` (``notch``: height in
+    int16 steps, width px) added, aggregated."""
+    cost = census_cost(*(torch.from_numpy(g) for g in grey), count, unit, window)
+    if lidar is not None:
+        guide(cost, torch.from_numpy(lidar), *notch)
+    return aggregate(cost, p1, p2, paths).numpy()
+
+
+def hints_of(lidar: np.ndarray, count: int, notch: tuple[float, float]) -> list[np.ndarray]:
+    return [x.numpy() for x in census_sgm.guidance(torch.from_numpy(lidar), count, *notch)]
 
 
 @pytest.mark.parametrize("paths", [4, 8])
-@pytest.mark.parametrize("h, w, count", [(1, 2, 2), (5, 1, 3), (2, 3, 2), (7, 17, 5),
-                                         (9, 40, 16), (16, 33, 24)])
-def test_aggregation_and_winners_are_the_torch_ones(paths, h, w, count):
-    """Every path's border and step, columns in blocks that a width of 17, 33 or 40 leaves
-    partial; random costs where the penalties change the minimum, and costs of three levels
-    where S has many ties (the first minimum wins)."""
+@pytest.mark.parametrize("h, w, count, window", [
+    (1, 2, 2, (1, 3)),     # one row, two columns: every path starts at a border
+    (5, 1, 3, (3, 1)),     # one column
+    (2, 3, 2, (1, 3)),     # 2 bits: costs of three levels, S with many ties
+    (7, 17, 5, (3, 5)),    # 14 bits; a width that leaves a block of lines partial
+    (9, 40, 16, (7, 9)),   # 62 bits, the most an odd window holds
+    (16, 33, 24, (5, 5)),  # the count beyond the reach of the first columns
+    (4, 13, 13, (9, 7)),   # every disparity up to the width
+])
+def test_the_matched_aggregate_and_winners_are_the_torch_ones(paths, h, w, count, window):
+    """S of the costs each path makes as it goes, against the torch code's aggregate of its
+    cost volume: few grey levels (equal is not darker: ties) against random ones, penalties
+    that change the minimum and ones that tie, units of one and of five steps a bit, with
+    and without the Lidar's guidance (a narrow and a wide notch); then both views'
+    winners of that S."""
     rng = np.random.default_rng(paths * h * w * count)
-    for top, p1, p2 in ((60, 7, 25), (3, 1, 2)):
-        cost = rng.integers(0, top, (h, w, count)).astype(np.int16)
-        total, disparity, confidence = numba_sgm.aggregate_and_pick(cost, p1, p2, paths)
-        np.testing.assert_array_equal(total, aggregate(torch.from_numpy(cost), p1, p2,
-                                                       paths).numpy())
-        want = torch_winners(total)
-        for got, ref, what in zip((disparity[0], confidence[0], disparity[1], confidence[1]),
-                                  want, ("left disparity", "left confidence",
-                                         "right disparity", "right confidence")):
-            np.testing.assert_array_equal(got, ref, err_msg=what)
+    grey = [rng.integers(0, 4, (h, w)).astype(np.float32),
+            (rng.random((h, w)) * 255).astype(np.float32)]
+    bits = window[0] * window[1] - 1
+    lidar = sparse_lidar(rng, (h, w), count)
+    for unit, (p1, p2), notch in ((bits, (1, 2), (3.0, 0.7)), (5 * bits, (7, 25), (40.0, 2.0))):
+        for guided in (None, lidar):
+            hints = None if guided is None else hints_of(guided, count, notch)
+            total, disparity, confidence = numba_sgm.match(*grey, count, unit, window, p1, p2,
+                                                           paths, hints)
+            np.testing.assert_array_equal(
+                total, torch_aggregate(grey, count, unit, window, p1, p2, paths, guided, notch))
+            want = torch_winners(total)
+            for got, ref, what in zip((disparity[0], confidence[0], disparity[1],
+                                       confidence[1]), want,
+                                      ("left disparity", "left confidence", "right disparity",
+                                       "right confidence")):
+                np.testing.assert_array_equal(got, ref, err_msg=what)
     if count > 3 and w > 1:
         assert np.isfinite(disparity[0]).any() and (confidence[0] > 0).any()
+
+
+def test_match_refuses_what_it_cannot_take():
+    grey = [np.zeros((4, 6), np.float32)] * 2
+    with pytest.raises(InputError, match="paths: expected 4 or 8, got 6"):
+        numba_sgm.match(*grey, 4, 8, (1, 3), 1, 2, 6)
+    with pytest.raises(InputError, match="count: expected 2 <= count < 2\\^15 disparities, "
+                                         "got 1"):
+        numba_sgm.match(*grey, 1, 8, (1, 3), 1, 2, 4)
+    rows, cols = np.array([1]), np.array([2])
+    with pytest.raises(InputError, match=r"hints: expected rows, cols \(P,\) and an extra "
+                                         r"cost \(P, 4\) int16, got shapes \(1,\), \(1,\), "
+                                         r"\(1, 5\) \(int16\)"):
+        numba_sgm.match(*grey, 4, 8, (1, 3), 1, 2, 4, (rows, cols, np.zeros((1, 5), np.int16)))
 
 
 @pytest.mark.parametrize("h, w, max_disparity, options", [
@@ -121,8 +146,8 @@ def test_the_matcher_gives_the_torch_result(h, w, max_disparity, options, guided
 
 @needs_shared_data("kitti_object")
 def test_a_kitti_frame_gives_the_torch_result():
-    """KITTI object 000000 at a third of its size with its scan: the cost, the guided cost
-    and the aggregate, then the matcher's both views, the same."""
+    """KITTI object 000000 at a third of its size with its scan: the aggregate of the
+    guided cost, then the matcher's both views, the same."""
     import cv2
 
     from lsn.data import read_calibration, sample_data_dir
@@ -143,15 +168,12 @@ def test_a_kitti_frame_gives_the_torch_result():
     count, window = 65, (spec.census_height, spec.census_width)
     unit = cost_units(window[0] * window[1] - 1, spec.paths, spec.guidance_k, spec.p2)
     grey = [census_sgm._grey(x) for x in (left, right)]
-    cost = numba_sgm.census_cost(*grey, count, unit, window)
-    reference = census_cost(*(torch.from_numpy(g) for g in grey), count, unit, window)
-    np.testing.assert_array_equal(cost, reference.numpy())
-    for volume in (torch.from_numpy(cost), reference):
-        guide(volume, torch.from_numpy(lidar), spec.guidance_k * unit, spec.guidance_c)
-    np.testing.assert_array_equal(cost, reference.numpy())
     penalties = round(spec.p1 * unit), round(spec.p2 * unit)
-    total = numba_sgm.aggregate_and_pick(cost, *penalties, spec.paths)[0]
-    np.testing.assert_array_equal(total, aggregate(reference, *penalties, spec.paths).numpy())
+    notch = (spec.guidance_k * unit, spec.guidance_c)
+    total = numba_sgm.match(*grey, count, unit, window, *penalties, spec.paths,
+                            hints_of(lidar, count, notch))[0]
+    np.testing.assert_array_equal(total, torch_aggregate(grey, count, unit, window, *penalties,
+                                                         spec.paths, lidar, notch))
 
     got = CensusSGM(backend="numba").pair(left, right, 64, lidar)
     assert_same_views(got, CensusSGM(backend="torch").pair(left, right, 64, lidar))
