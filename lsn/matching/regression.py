@@ -28,6 +28,8 @@ computation.
 from __future__ import annotations
 
 import math
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable
 
 import torch
@@ -140,9 +142,51 @@ def _in_rows(z: Tensor, rows: list[Row], values: Tensor,
     would trace to an unserialisable Python call). One row at a time (``W * D`` values)
     stays in the CPU's cache through the three steps; a traced graph takes bands of
     :data:`EXPORT_BAND_ELEMENTS` values, a few operations for the whole image rather than a
-    few per row (the same values)."""
-    return torch.cat([statistic(_rows_softmax(z, rows[r:r + band]), values)
-                      for r in range(0, len(rows), band)], dim=1)
+    few per row (the same values).
+
+    On a CPU with more than one of torch's threads, and not tracing, the rows go to
+    :func:`_rows_on_threads`: each row's few small operations single-threaded, the rows
+    shared out among that many threads."""
+    bands = range(0, len(rows), band)
+    if z.device.type == "cpu" and torch.get_num_threads() > 1 and len(bands) > 1 \
+            and not torch.jit.is_tracing():
+        return torch.cat(_rows_on_threads(
+            lambda r: statistic(_rows_softmax(z, rows[r:r + band]), values), bands), dim=1)
+    return torch.cat([statistic(_rows_softmax(z, rows[r:r + band]), values) for r in bands],
+                     dim=1)
+
+
+def _rows_on_threads(work: Callable[[int], Tensor], items: range) -> list[Tensor]:
+    """``[work(i) for i in items]``, on ``torch.get_num_threads()`` threads, each taking the
+    next item as it is free and running its operations on one thread.
+
+    A row's operations are small (a few hundred microseconds): split among torch's threads,
+    each waits for all of them to finish, and on a loaded machine (another process on a
+    core; ``lsn infer``'s reader and writer) every wait can last a time slice of the
+    scheduler: 2.7-4.9 s a KITTI frame's rows on two busy cores, against 0.08 s idle. Rows
+    taken one by one by single-threaded workers never wait for each other. Torch's setting
+    is 1 while they run (threads a worker starts take it) and restored after."""
+    threads = torch.get_num_threads()
+    out: list[Tensor | None] = [None] * len(items)
+    turn = iter(range(len(items)))
+    lock = threading.Lock()
+
+    def worker() -> None:
+        while True:
+            with lock:
+                k = next(turn, None)
+            if k is None:
+                return
+            out[k] = work(items[k])
+
+    torch.set_num_threads(1)
+    try:
+        with ThreadPoolExecutor(threads) as pool:
+            for future in [pool.submit(worker) for _ in range(threads)]:
+                future.result()
+    finally:
+        torch.set_num_threads(threads)
+    return out
 
 
 def _width_interpolated(cost: Tensor, size: tuple[int, int], max_disparity: int

@@ -239,6 +239,38 @@ def test_row_by_row_regression_equals_materialised():
     torch.testing.assert_close(g1, g2, rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_the_rows_on_threads_give_the_one_thread_result(threads):
+    """Rows shared out among single-threaded workers (more than one of torch's threads):
+    the same disparity and spread, bit for bit, as every row on one thread, and torch's
+    thread setting as it was, also when a row fails."""
+    from lsn.matching import regression
+
+    g = torch.Generator().manual_seed(3)
+    cost = torch.randn(1, 1, 5, 9, 6, generator=g) * 4
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        want = regression.disparity_and_spread(cost, (19, 36), 24)
+        torch.set_num_threads(threads)
+        got = regression.disparity_and_spread(cost, (19, 36), 24)
+        assert torch.get_num_threads() == threads
+        for a, b in zip(got, want):
+            assert torch.equal(a, b)
+        assert torch.equal(disparity_regression(cost, (19, 36), 24), want[0])
+
+        def fails(k: int) -> torch.Tensor:
+            raise RuntimeError(f"row {k}")
+
+        with pytest.raises(RuntimeError, match="row "):
+            regression._rows_on_threads(fails, range(5))
+        assert torch.get_num_threads() == threads
+        assert [int(t) for t in regression._rows_on_threads(torch.tensor, range(7))] == list(
+            range(7))
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_regression_output_range_dtype_and_errors():
     out = disparity_regression(torch.randn(1, 1, 2, 3, 4).to(torch.bfloat16), (8, 12), 16)
     assert out.dtype == torch.float32 and out.min() >= 0 and out.max() <= 12 + 1e-4
