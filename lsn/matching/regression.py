@@ -28,8 +28,6 @@ computation.
 from __future__ import annotations
 
 import math
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable
 
 import torch
@@ -37,6 +35,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lsn.checks import check_shape
+from lsn.workers import single_threaded_workers
 
 EXPORT_BAND_ELEMENTS = 1 << 22
 """Values of the full-resolution volume a traced or exported graph handles at once (16 MB in
@@ -144,49 +143,23 @@ def _in_rows(z: Tensor, rows: list[Row], values: Tensor,
     :data:`EXPORT_BAND_ELEMENTS` values, a few operations for the whole image rather than a
     few per row (the same values).
 
-    On a CPU with more than one of torch's threads, and not tracing, the rows go to
-    :func:`_rows_on_threads`: each row's few small operations single-threaded, the rows
-    shared out among that many threads."""
+    On a CPU, and not tracing, the bands go to single-threaded workers
+    (:func:`lsn.workers.single_threaded_workers`: a row's few small operations would wait for
+    torch's threads at each end, on a loaded machine for a time slice each)."""
     bands = range(0, len(rows), band)
-    if z.device.type == "cpu" and torch.get_num_threads() > 1 and len(bands) > 1 \
-            and not torch.jit.is_tracing():
-        return torch.cat(_rows_on_threads(
-            lambda r: statistic(_rows_softmax(z, rows[r:r + band]), values), bands), dim=1)
-    return torch.cat([statistic(_rows_softmax(z, rows[r:r + band]), values) for r in bands],
-                     dim=1)
+
+    def piece(k: int) -> Tensor:
+        return statistic(_rows_softmax(z, rows[bands[k]:bands[k] + band]), values)
+
+    if z.device.type == "cpu" and not _traced() and not torch.compiler.is_compiling():
+        return torch.cat(single_threaded_workers(piece, len(bands)), dim=1)
+    return torch.cat([piece(k) for k in range(len(bands))], dim=1)
 
 
-def _rows_on_threads(work: Callable[[int], Tensor], items: range) -> list[Tensor]:
-    """``[work(i) for i in items]``, on ``torch.get_num_threads()`` threads, each taking the
-    next item as it is free and running its operations on one thread.
-
-    A row's operations are small (a few hundred microseconds): split among torch's threads,
-    each waits for all of them to finish, and on a loaded machine (another process on a
-    core; ``lsn infer``'s reader and writer) every wait can last a time slice of the
-    scheduler: 2.7-4.9 s a KITTI frame's rows on two busy cores, against 0.08 s idle. Rows
-    taken one by one by single-threaded workers never wait for each other. Torch's setting
-    is 1 while they run (threads a worker starts take it) and restored after."""
-    threads = torch.get_num_threads()
-    out: list[Tensor | None] = [None] * len(items)
-    turn = iter(range(len(items)))
-    lock = threading.Lock()
-
-    def worker() -> None:
-        while True:
-            with lock:
-                k = next(turn, None)
-            if k is None:
-                return
-            out[k] = work(items[k])
-
-    torch.set_num_threads(1)
-    try:
-        with ThreadPoolExecutor(threads) as pool:
-            for future in [pool.submit(worker) for _ in range(threads)]:
-                future.result()
-    finally:
-        torch.set_num_threads(threads)
-    return out
+def _traced() -> bool:
+    """Whether a tracer or an exporter follows the operations (they take bands of rows)."""
+    return (torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()  # is_exporting: 2.6+
+            or getattr(torch.compiler, "is_exporting", lambda: False)())
 
 
 def _width_interpolated(cost: Tensor, size: tuple[int, int], max_disparity: int
@@ -228,8 +201,7 @@ def disparity_regression(cost: Tensor, size: tuple[int, int], max_disparity: int
         tensor(12.)
     """
     z, rows, values = _width_interpolated(cost, size, max_disparity)
-    if (torch.jit.is_tracing() or torch.onnx.is_in_onnx_export()  # is_exporting: torch 2.6+
-            or getattr(torch.compiler, "is_exporting", lambda: False)()):
+    if _traced():
         band = max(1, EXPORT_BAND_ELEMENTS // z[:, 0].numel())
         return _in_rows(z, rows, values, _mean, band).unsqueeze(1)
     return _RowSoftArgmin.apply(z, rows, values).unsqueeze(1)

@@ -28,6 +28,7 @@ from lsn.errors import InputError
 from lsn.merging.base import CLASSICAL, FILL, NETWORK, Merged
 from lsn.merging.calibration import Table, apply_table
 from lsn.merging.evidence import FEATURES
+from lsn.workers import single_threaded_workers
 
 WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "merge-learned.safetensors"
 """The shipped weights of the learned merge (their data, settings, calibration and figures in
@@ -88,18 +89,23 @@ class MergeModel:
         """(H, W, O) the raw probabilities of :data:`OUTPUTS` for (H, W, F) evidence (the
         standardisation folded into the first layer, the activations in place: three matrix
         products over :data:`PIXEL_BLOCK` pixels at a time, whose hidden activations stay in
-        the CPU's cache; the same values as over all pixels at once)."""
+        the CPU's cache, the blocks on single-threaded workers,
+        :func:`lsn.workers.single_threaded_workers`; the same values as over all pixels at
+        once)."""
         first, *rest = [m for m in self.net.layers if isinstance(m, nn.Linear)]
         with torch.no_grad():
             weight = first.weight / self.net.std
             bias = first.bias - weight @ self.net.mean
             x = torch.from_numpy(np.ascontiguousarray(features).reshape(-1, features.shape[-1]))
             out = torch.empty(x.shape[0], rest[1].weight.shape[0])
-            for start in range(0, x.shape[0], PIXEL_BLOCK):
-                h = torch.addmm(bias, x[start:start + PIXEL_BLOCK], weight.T).relu_()
+
+            def block(k: int) -> None:
+                part = slice(k * PIXEL_BLOCK, (k + 1) * PIXEL_BLOCK)
+                h = torch.addmm(bias, x[part], weight.T).relu_()
                 h = torch.addmm(rest[0].bias, h, rest[0].weight.T).relu_()
-                torch.addmm(rest[1].bias, h, rest[1].weight.T,
-                            out=out[start:start + PIXEL_BLOCK]).sigmoid_()
+                torch.addmm(rest[1].bias, h, rest[1].weight.T, out=out[part]).sigmoid_()
+
+            single_threaded_workers(block, -(-x.shape[0] // PIXEL_BLOCK))
             return out.numpy().reshape(*features.shape[:-1], out.shape[-1])
 
     def confidence(self, p: np.ndarray, source: np.ndarray, merge: str) -> np.ndarray:

@@ -243,7 +243,7 @@ def test_row_by_row_regression_equals_materialised():
 def test_the_rows_on_threads_give_the_one_thread_result(threads):
     """Rows shared out among single-threaded workers (more than one of torch's threads):
     the same disparity and spread, bit for bit, as every row on one thread, and torch's
-    thread setting as it was, also when a row fails."""
+    thread setting as it was."""
     from lsn.matching import regression
 
     g = torch.Generator().manual_seed(3)
@@ -259,14 +259,6 @@ def test_the_rows_on_threads_give_the_one_thread_result(threads):
             assert torch.equal(a, b)
         assert torch.equal(disparity_regression(cost, (19, 36), 24), want[0])
 
-        def fails(k: int) -> torch.Tensor:
-            raise RuntimeError(f"row {k}")
-
-        with pytest.raises(RuntimeError, match="row "):
-            regression._rows_on_threads(fails, range(5))
-        assert torch.get_num_threads() == threads
-        assert [int(t) for t in regression._rows_on_threads(torch.tensor, range(7))] == list(
-            range(7))
     finally:
         torch.set_num_threads(before)
 
