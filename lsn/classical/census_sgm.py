@@ -200,7 +200,7 @@ class CensusSGM:
                 hints = None if not guided else [x.numpy() for x in guidance(
                     torch.from_numpy(lidar), count, s.guidance_k * unit, s.guidance_c)]
                 _, disparity, confidence = _compiled().match(*grey, count, unit, window,
-                                                             *penalties, s.paths, hints)
+                                                             *penalties, s.paths, hints, both)
             else:
                 cost = census_cost(*(torch.from_numpy(g).to(self.device) for g in grey),
                                    count, unit, window)

@@ -224,11 +224,12 @@ def _down_and_up(left: np.ndarray, right: np.ndarray, step: int, unit: int, inde
 
 
 @njit(cache=True)
-def _pick(costs: np.ndarray) -> tuple[np.float32, np.float32]:
+def _pick(costs: np.ndarray, confident: bool) -> tuple[np.float32, np.float32]:
     """One pixel's winner of (D,) int16 aggregated costs (>= 0; INT16_MAX: not matchable),
     as :func:`lsn.classical.census_sgm.winner` computes it in float32: the disparity, px
     (the first minimum, a parabola's offset within +-0.5 px; NaN at either end of the range
-    or where nothing was matchable) and the confidence ``1 - S_1 / S_2`` in [0, 1]."""
+    or where nothing was matchable) and, when ``confident``, the confidence ``1 - S_1 /
+    S_2`` in [0, 1] (else 0)."""
     n = costs.shape[0]
     key = costs[0] * _KEY  # the least of cost * 2^32 + disparity: the first minimum, in one
     for d in range(1, n):  # loop of vector instructions
@@ -245,6 +246,8 @@ def _pick(costs: np.ndarray) -> tuple[np.float32, np.float32]:
     disparity = np.float32(index) + offset
     if index == 0 or index == n - 1 or best == INT16_MAX:
         disparity = np.float32(np.nan)
+    if not confident:
+        return disparity, np.float32(0)
     # S_2: the best cost more than 1 px from the winner, in one loop on int16 lanes (D < 2^15)
     second, below = _I16(INT16_MAX), _I16(index - 1)
     for d in range(n):
@@ -260,13 +263,13 @@ def _pick(costs: np.ndarray) -> tuple[np.float32, np.float32]:
 @_Kernel
 def _rows(left: np.ndarray, right: np.ndarray, step: int, unit: int, index: np.ndarray,
           extra: np.ndarray, total: np.ndarray, p1: int, p2: int, disparity: np.ndarray,
-          confidence: np.ndarray, threads: int) -> None:
+          confidence: np.ndarray, both: bool, threads: int) -> None:
     """Add the horizontal paths' ``L_r`` to ``total`` (H, W, D) int16 in place (each
     pixel's cost made by :func:`_pixel` left to right and kept for the way back), every
     ``threads``-th row on a thread, and write the winners of ``S`` where it is complete, on
     the way back from right to left: column x's (the left view's, to ``disparity[0]``,
     ``confidence[0]``, (2, H, W) float32), and the right view's at x (``S(x + d, d)``,
-    INT16_MAX past the image; to ``[1]``)."""
+    INT16_MAX past the image; to ``[1]``, its confidence only when ``both``, else 0)."""
     h, w, n = total.shape
     for chunk in prange(threads):  # a thread's rows, with its buffers
         lines = np.empty((2, n), np.int16)
@@ -285,23 +288,24 @@ def _rows(left: np.ndarray, right: np.ndarray, step: int, unit: int, index: np.n
                     for d in range(n):
                         total[y, x, d] += out[d]
                     if r == 1:
-                        disparity[0, y, x], confidence[0, y, x] = _pick(total[y, x])
+                        disparity[0, y, x], confidence[0, y, x] = _pick(total[y, x], True)
                         for d in range(min(n, w - x)):
                             view[d] = total[y, x + d, d]
                         view[w - x:] = INT16_MAX
-                        disparity[1, y, x], confidence[1, y, x] = _pick(view)
+                        disparity[1, y, x], confidence[1, y, x] = _pick(view, both)
 
 
 def match(left: np.ndarray, right: np.ndarray, count: int, unit: int,
           window: tuple[int, int], p1: int, p2: int, paths: int,
-          hints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+          hints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, both: bool = True
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The census SGM of two (H, W) float32 grey images over ``count`` disparities: the
     census cost (``unit`` int16 steps a unit of cost, ``window`` the census's (height,
     width) in px) plus the guidance ``hints`` (rows, cols (P,) int and their extra cost
     (P, count) int16, :func:`lsn.classical.census_sgm.guidance`; None: none), aggregated as
     ``S = sum_r L_r`` over ``paths`` (4 or 8) paths with the penalties ``p1``, ``p2`` (int16
-    steps), and both views' winners. The cost is made where a path reaches a pixel, from
+    steps), and both views' winners (the right view's confidence only when ``both``: the
+    left view's check needs its disparity alone). The cost is made where a path reaches a pixel, from
     the censuses' codes (8 bytes a pixel a view), never held as a volume: ``S`` is the one
     (H, W, D) volume.
 
@@ -340,5 +344,5 @@ def match(left: np.ndarray, right: np.ndarray, count: int, unit: int,
     options = step, unit, index, extra, total, int(p1), int(p2)
     for shift in (0, 1, -1) if paths == 8 else (0,):
         _down_and_up(*codes, *options, shift, _threads())
-    _rows(*codes, *options, disparity, confidence, _threads())
+    _rows(*codes, *options, disparity, confidence, both, _threads())
     return total, disparity, confidence

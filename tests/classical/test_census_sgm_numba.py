@@ -88,7 +88,8 @@ def test_the_matched_aggregate_and_winners_are_the_torch_ones(paths, h, w, count
     cost volume: few grey levels (equal is not darker: ties) against random ones, penalties
     that change the minimum and ones that tie, units of one and of five steps a bit, with
     and without the Lidar's guidance (a narrow and a wide notch); then both views'
-    winners of that S."""
+    winners of that S, and the left view's call (the right view's disparity, no
+    confidence)."""
     rng = np.random.default_rng(paths * h * w * count)
     grey = [rng.integers(0, 4, (h, w)).astype(np.float32),
             (rng.random((h, w)) * 255).astype(np.float32)]
@@ -107,6 +108,12 @@ def test_the_matched_aggregate_and_winners_are_the_torch_ones(paths, h, w, count
                                       ("left disparity", "left confidence", "right disparity",
                                        "right confidence")):
                 np.testing.assert_array_equal(got, ref, err_msg=what)
+            # the left view's call: the right view's disparity alone (for the check)
+            _, left_only, its_confidence = numba_sgm.match(*grey, count, unit, window, p1, p2,
+                                                           paths, hints, both=False)
+            np.testing.assert_array_equal(left_only, disparity)
+            np.testing.assert_array_equal(its_confidence[0], confidence[0])
+            assert not its_confidence[1].any()
     if count > 3 and w > 1:
         assert np.isfinite(disparity[0]).any() and (confidence[0] > 0).any()
 
