@@ -305,16 +305,17 @@ def match(left: np.ndarray, right: np.ndarray, count: int, unit: int,
     (P, count) int16, :func:`lsn.classical.census_sgm.guidance`; None: none), aggregated as
     ``S = sum_r L_r`` over ``paths`` (4 or 8) paths with the penalties ``p1``, ``p2`` (int16
     steps), and both views' winners (the right view's confidence only when ``both``: the
-    left view's check needs its disparity alone). The cost is made where a path reaches a pixel, from
-    the censuses' codes (8 bytes a pixel a view), never held as a volume: ``S`` is the one
-    (H, W, D) volume.
+    left view's check needs its disparity alone). The cost is made where a path reaches a
+    pixel, from the censuses' codes (8 bytes a pixel a view), never held as a volume: ``S``
+    is the one (H, W, D) volume.
 
     Returns:
         ``S`` (H, W, count) int16, equal to :func:`lsn.classical.census_sgm.aggregate` of
         :func:`~lsn.classical.census_sgm.census_cost` with the guidance added;
         disparity (2, H, W) float32 px (left view, right view; NaN where not kept) and
         confidence (2, H, W) float32 in [0, 1], equal to
-        :func:`lsn.classical.census_sgm.winner` of ``S`` and of its right view.
+        :func:`lsn.classical.census_sgm.winner` of ``S`` and of its right view (the right
+        view's 0 without ``both``).
 
     Raises:
         InputError: ``count`` not in [2, 2^15), ``paths`` not 4 or 8, or ``hints`` not
