@@ -398,9 +398,11 @@ def publish(args: argparse.Namespace, title: str, source: str, caption: str,
             sections: Sequence[str], verdict: str) -> int:
     """Write the markdown file ``args.table`` and print it (see :func:`report`): a title,
     the paper's table it regenerates, the caption (and :data:`ALIKE`), the sections (tables
-    and their notes), and last the one line of the ordering verdict. Returns 0."""
+    and their notes; an empty one left out), and last the one line of the ordering verdict.
+    Returns 0."""
     report("\n\n".join([f"# {title}", f"Regenerates {source} of {PAPER}.",
-                         f"{caption} {ALIKE}", *sections, verdict]) + "\n", args.table)
+                         f"{caption} {ALIKE}", *filter(None, sections), verdict]) + "\n",
+           args.table)
     return 0
 
 

@@ -19,7 +19,9 @@ file ``--table`` and prints it.
 
 from __future__ import annotations
 
+import argparse
 import sys
+from dataclasses import replace
 from typing import Sequence
 
 from _ablation_cli import (ABLATIONS, NEUTRAL_START, NEUTRAL_WORDS, Committed,
@@ -51,6 +53,14 @@ RUN_ROWS = [RunRow(name, f"ablation-table5-{folder}", folder, dict(zip(METRICS, 
 COMMITTED = Committed(RUN_ROWS, ABLATIONS / "table5" / NEUTRAL_START.stem, NEUTRAL_START,
                       (0, 1), NEUTRAL_WORDS)
 """The runs of ``pretraining/ablations/tables.sh table5``."""
+
+PLANE_PAIR = (ALL_FOUR, "L_w + L_s + L_l")
+"""The pair whose paired interval straddled 1 over the table's two seeds (the plane term's
+effect, issue 41): judged again over :data:`PLANE_PAIR_SEEDS` (``--pair-seeds``)."""
+
+PLANE_PAIR_SEEDS = (0, 1, 2)
+"""The seeds of :data:`PLANE_PAIR`'s rows (``tables.sh``'s ``ROWS=... SEEDS=2`` trains the
+third)."""
 
 CAPTION = ("Rows: the terms of Eq. 2 that are on (L_w warping, L_s smoothness, L_l Lidar, "
            "L_p plane fitting), the paper's weights for those on. The paper's figures are on "
@@ -89,14 +99,39 @@ def judged_runs(args) -> tuple[str, list[str], str]:
                "raw Lidar as input and in L_l), as the paper's loss ablation is \"evaluated on "
                "Core Architecture only\".")
     sections = [interval_table(RUN_ROWS, judged) + "\n\n" + note,
-                domain_section(RUN_ROWS, judged),
+                domain_section(RUN_ROWS, judged), pair_section(args),
                 curves_section(COMMITTED, args, terms=("loss", "lidar", "warping")),
                 resolution_section(COMMITTED, judged, args)]
     return caption, sections, interval_ordering(RUN_ROWS, judged)
 
 
+def pair_section(args: argparse.Namespace) -> str:
+    """The rows of :data:`PLANE_PAIR` judged over ``args.pair_seeds`` as the table is (a
+    markdown section by kind of scene, with the pair's verdicts); empty where those are the
+    table's own seeds."""
+    if sorted(args.pair_seeds) == sorted(args.seeds):
+        return ""
+    rows = [row for row in RUN_ROWS if row.name in PLANE_PAIR]
+    pair_args = argparse.Namespace(**{**vars(args), "seeds": list(args.pair_seeds)})
+    _, _, judged, _ = judge_committed(pair_args, replace(COMMITTED, rows=rows,
+                                                         seeds=tuple(args.pair_seeds)))
+    return (f"The plane term's pair alone over seeds {' '.join(map(str, args.pair_seeds))} "
+            f"(its interval straddled 1 over the table's seeds "
+            f"{' '.join(map(str, args.seeds))}), judged as above:\n\n"
+            + domain_section(rows, judged) + "\n\nOver all units: "
+            + interval_ordering(rows, judged))
+
+
+def options(parser: argparse.ArgumentParser) -> None:
+    """The committed runs' options and ``--pair-seeds``."""
+    committed_options(COMMITTED)(parser)
+    parser.add_argument("--pair-seeds", type=int, nargs="+", default=list(PLANE_PAIR_SEEDS),
+                        help="CPU scale: the seeds " + " and ".join(PLANE_PAIR) + " are also "
+                        "judged over, alone (default: %(default)s; the table's seeds: none)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse(NAME, __doc__, argv, extra=committed_options(COMMITTED))
+    args = parse(NAME, __doc__, argv, extra=options)
     if args.scale == "cpu":
         caption, sections, verdict = judged_runs(args)
     else:

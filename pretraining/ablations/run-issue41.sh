@@ -23,9 +23,11 @@ failed=()
 # Seed 0 of every table first (each table then has a row set to judge), then seed 1; the
 # tables of a phase run at once (three single-thread runs on the two cores: the plane table
 # has one row, so it goes beside Table 6's two).
-run() {  # run TABLE SEEDS: tables.sh for those seeds, its output appended to TABLE.nohup.log
-    echo "run-issue41.sh: $1 seeds $2 from $(date -u +%FT%TZ)"
-    if SEEDS=$2 pretraining/ablations/tables.sh "$1" >> "pretraining/ablations/$1.nohup.log" 2>&1
+run() {  # run TABLE SEEDS [ROWS]: tables.sh for those seeds (and rows, comma-separated; all
+         # when none), its output appended to TABLE.nohup.log
+    echo "run-issue41.sh: $1 seeds $2${3:+ rows $3} from $(date -u +%FT%TZ)"
+    if SEEDS=$2 ROWS=${3//,/ } pretraining/ablations/tables.sh "$1" \
+        >> "pretraining/ablations/$1.nohup.log" 2>&1
     then
         echo "run-issue41.sh: $1 seeds $2 done $(date -u +%FT%TZ)"
     else
@@ -33,10 +35,14 @@ run() {  # run TABLE SEEDS: tables.sh for those seeds, its output appended to TA
         return 1
     fi
 }
-for phase in "table5:0" "table6:0 plane:0" "table5:1" "table6:1 plane:1"; do
+# The last phase: a third seed of Table 5's pair whose paired interval straddled 1 over seeds
+# 0 and 1 (L_w+L_s+L_l+L_p against L_w+L_s+L_l: 1.04x [1.00, 1.09], issue 41).
+for phase in "table5:0" "table6:0 plane:0" "table5:1" "table6:1 plane:1" \
+        "table5:2:all,warping-smoothness-lidar"; do
     pids=()
     for job in $phase; do
-        run "${job%%:*}" "${job##*:}" & pids+=($!)
+        IFS=: read -r table seeds rows <<< "$job"
+        run "$table" "$seeds" "$rows" & pids+=($!)
     done
     for i in "${!pids[@]}"; do
         wait "${pids[$i]}" || failed+=("$(echo $phase | cut -d' ' -f$((i + 1)))")

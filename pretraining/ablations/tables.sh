@@ -38,7 +38,8 @@
 # file, or init). JOBS rows run at once, each on THREADS torch threads (default 2 x 1: on
 # the 2 cores that trained 1.6x the steps a second of one row on 2 threads, 0.98 against
 # 0.62). PYTHON (for fit_start.py): default the python beside $LSN, else python3. SEEDS
-# overrides the table's seeds (e.g. SEEDS=0: one seed of every table first).
+# overrides the table's seeds (e.g. SEEDS=0: one seed of every table first), ROWS its rows
+# (e.g. ROWS="all warping-smoothness-lidar" SEEDS=2: a third seed of one pair alone).
 set -euo pipefail
 LSN=${LSN:-lsn}
 JOBS=${JOBS:-2}
@@ -59,6 +60,15 @@ case "$table" in
     *) echo "tables.sh: TABLE: expected table4, table5, table6 or plane, got $table" >&2
        exit 2 ;;
 esac
+if [ -n "${ROWS:-}" ]; then
+    for row in $ROWS; do
+        case " $rows " in *" $row "*) ;; *)
+            echo "tables.sh: ROWS: expected some of \"$rows\" for $table, got $row" >&2
+            exit 2 ;;
+        esac
+    done
+    rows=$ROWS
+fi
 [ "$start" = init ] && start=
 if [ -n "$start" ] && [ ! -f "$start" ]; then
     echo "tables.sh: the start $start is missing; Table 4's is trained by:" >&2

@@ -70,3 +70,14 @@ def test_the_script_names_the_tables_it_knows():
     done = subprocess.run(["bash", str(SCRIPT), "table9"], capture_output=True, text=True)
     assert done.returncode == 2
     assert "TABLE: expected table4, table5, table6 or plane, got table9" in done.stderr
+
+
+def test_the_script_refuses_rows_its_table_lacks(tmp_path):
+    """ROWS picks some of a table's rows (a third seed of one pair); a row of another table is
+    refused before any run starts."""
+    done = subprocess.run(["bash", str(SCRIPT), "table5"], capture_output=True, text=True,
+                          env={"PATH": "/usr/bin:/bin", "LSN": "false", "SEEDS": "2",
+                               "ROWS": "all early"})
+    assert done.returncode == 2
+    assert ('ROWS: expected some of "all lidar warping-smoothness warping-smoothness-lidar" '
+            'for table5, got early') in done.stderr

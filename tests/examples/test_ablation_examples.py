@@ -237,19 +237,36 @@ def check_committed(module, text: str, curves: list[str]) -> None:
     assert ("Every pair the paper orders is told apart at this scale." in text) != apart
 
 
-def committed_smoke(example, capsys, tmp_path, name: str):
+PLANE_PAIR_SEEDS = (0, 1)
+"""The seeds of Table 5's plane pair (all four terms against L_w + L_s + L_l) whose runs are
+committed finished: a third seed of that pair alone is due (run-issue41.sh trains it)."""
+
+
+def committed_smoke(example, capsys, tmp_path, name: str, *options: str):
     if not COMMITTED_SEEDS[name]:
         pytest.skip(f"{name}: no seed of its committed runs has finished yet "
                     "(pretraining/ablations/run-issue41.sh trains them)")
     seeds = [str(s) for s in COMMITTED_SEEDS[name]]
-    return smoke(example, capsys, tmp_path, name, "--seeds", *seeds)
+    return smoke(example, capsys, tmp_path, name, "--seeds", *seeds, *options)
 
 
 @needs_data
 def test_losses(example, capsys, tmp_path):
     """Table 5 from the committed runs: the four loss rows on the core architecture."""
-    module, text = committed_smoke(example, capsys, tmp_path, "losses")
+    module, text = committed_smoke(example, capsys, tmp_path, "losses", "--pair-seeds",
+                                   *map(str, PLANE_PAIR_SEEDS))
     assert text.startswith("# Evaluation of different loss functions\n")
+    # the plane pair over more seeds than the table's: its own section, the pair's verdict
+    pair = (f"The plane term's pair alone over seeds {' '.join(map(str, PLANE_PAIR_SEEDS))} "
+            "(its interval straddled 1 over the table's seeds")
+    assert (pair in text) == (PLANE_PAIR_SEEDS != COMMITTED_SEEDS["losses"])
+    if pair in text:
+        section = text[text.index(pair):]
+        assert table_rows(section, ["row", "driving (KITTI), 0 units", "indoor and outdoor "
+                                    "(Middlebury, ETH3D), 1 units"]).keys() == {
+            "L_w + L_s + L_l", "L_w + L_s + L_l + L_p", "Input Lidar"}
+        assert re.search(r"^Over all units: The paper's ordering by > 3 px \(L_w \+ L_s \+ "
+                         r"L_l \+ L_p < L_w \+ L_s \+ L_l\) (held|did not hold)", section, re.M)
     assert [r.name for r in module.RUN_ROWS] == ["L_l", "L_w + L_s", "L_w + L_s + L_l",
                                                  "L_w + L_s + L_l + L_p"]
     assert "\"evaluated on Core Architecture only\"" in text
