@@ -29,7 +29,7 @@ from lsn.merging.evidence import FEATURES, evidence
 from lsn.merging.merge_model import SOURCES, MergeModel, MergeNet, choose
 from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from lsn.config.registries import MERGES
-from lsn.pipeline.fusion import GUIDE_LIDAR, MERGE, checked_lidar
+from lsn.pipeline.fusion import GUIDE_LIDAR, checked_lidar
 from lsn.random_state import seeded
 
 
@@ -72,11 +72,17 @@ class SceneMaps:
         self.__post_init__()
 
 
+RULE = "confidence"
+"""The merge a learned one competes with and falls back to (:data:`lsn.MERGES`: the rule of
+:mod:`lsn.merging.confidence_merge`), whatever lsn.fuse's default is: the maps' ``rule`` and
+``source``."""
+
+
 def _unscored_rule(*args: Any, **kwargs: Any) -> Merged:
-    """lsn.fuse's default merge, not asked to score (a function: no ``takes_score``), with a
+    """The rule (:data:`RULE`), not asked to score (a function: no ``takes_score``), with a
     placeholder confidence (zeros): the maps a merge model trains on must not depend on the
-    shipped merge model that scores the rule."""
-    merged = MERGES.build(MERGE)(*args, **kwargs)
+    shipped merge model, which scores the rule and is lsn.fuse's default merge."""
+    merged = MERGES.build(RULE)(*args, **kwargs)
     merged.confidence = np.zeros(merged.disparity.shape, np.float32)
     return merged
 
@@ -124,14 +130,16 @@ def cached(cache: str | Path, key: str, make: Callable[[], SceneMaps]) -> SceneM
 def maps_stamp() -> dict[str, str]:
     """What :func:`scene_maps` depends on beyond the scene: the shipped network's weights
     (their sha256), the classical matcher and the Lidar that guides it (lsn.fuse's
-    defaults). The evidence is recomputed from the maps, so it is not part of it."""
+    defaults), and the rule whose merge the maps hold (:data:`RULE`; a cache without it was
+    made when lsn.fuse's default merge stood in for the rule). The evidence is recomputed
+    from the maps, so it is not part of it."""
     import hashlib
 
     from lsn.pipeline.fusion import CLASSICAL_MATCHER, MODEL
 
     weights = Path(__file__).resolve().parents[1] / "weights" / f"{MODEL}.safetensors"
     return {"network": f"{MODEL} sha256 {hashlib.sha256(weights.read_bytes()).hexdigest()}",
-            "classical": CLASSICAL_MATCHER, "guide_lidar": GUIDE_LIDAR}
+            "classical": CLASSICAL_MATCHER, "guide_lidar": GUIDE_LIDAR, "rule": RULE}
 
 
 def check_cache(cache: str | Path) -> None:

@@ -274,3 +274,30 @@ def test_the_probabilities_in_blocks_of_pixels_are_the_network_over_all_of_them(
     np.testing.assert_allclose(got.reshape(-1, want.shape[-1]), want.numpy(), atol=1e-5)
     monkeypatch.setattr(merge_model, "PIXEL_BLOCK", 13 * 23)
     np.testing.assert_array_equal(model.probabilities(features), got)  # one block: the same
+
+
+def test_the_maps_hold_the_rules_merge_whatever_the_default(tmp_path):
+    """The maps a merge trains and is judged on hold the rule's merge (what the learned merge
+    competes with and falls back to), not lsn.fuse's default: since the default became the
+    learned merge, regenerated maps held the shipped learned merge (fitted on every tune
+    group, the held-out ones too) as "the rule"."""
+    from types import SimpleNamespace
+
+    from test_fusion import KW
+
+    from lsn.merging.confidence_merge import confidence_merge
+    from lsn.merging.fit import scene_maps
+
+    rng = np.random.default_rng(3)
+    left = rng.integers(0, 256, (48, 96, 3), dtype=np.uint8)
+    right = np.roll(left, -4, axis=1)
+    lidar = np.zeros((48, 96), np.float32)
+    lidar[20::4, ::3] = 4.0
+    lidar[24::8, 1::9] = 30.0   # wrong points: the matcher and the network disagree there
+    scene = SimpleNamespace(left=left, right=right, lidar_left=lidar, name="tiny@64#0",
+                            gt=np.full((48, 96), 4.0, np.float32), seed=0)
+    m = scene_maps(scene, **{k: v for k, v in KW.items() if k != "progress"})
+    rule = confidence_merge(m.network, m.classical, m.left, m.right,
+                            network_confidence=m.network_confidence)
+    np.testing.assert_array_equal(m.source, rule.source)
+    np.testing.assert_array_equal(m.rule, rule.disparity)
