@@ -184,7 +184,7 @@ def test_feedback_loop(example, capsys, tmp_path):
     assert head.endswith(" held") == all(p[-1] == "better" for p in judged)
 
 
-COMMITTED_SEEDS = {"losses": (0, 1), "fusion_strategies": (0,), "plane_fitting": (0,)}
+COMMITTED_SEEDS = {"losses": (0, 1), "fusion_strategies": (0, 1), "plane_fitting": (0, 1)}
 """The seeds of each table whose runs are committed finished (run-issue41.sh trains the
 others); none: the table's first runs are still training, and its test waits for them."""
 
