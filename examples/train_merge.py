@@ -31,8 +31,8 @@ import torch
 from lsn.data.noise import ERROR_MODELS
 from lsn.data.validation import validation_scenes
 from lsn.merging.calibration import apply
-from lsn.merging.fit import (calibration, leave_one_group_out, maps_stamp, samples, train,
-                             version_maps)
+from lsn.merging.fit import (calibration, leave_one_group_out, maps_stamp, margin_key,
+                             samples, train, version_maps)
 from lsn.metrics import expected_calibration_error
 
 KEYS = ("rule", "learned", "network", "oracle", "oracle3")
@@ -41,9 +41,10 @@ NOTES = ("The learned merge and the scorer of the rule's choice (lsn.merging, is
          "trained by `{command}` on the tune split only (the report split never read): the "
          "tune drives' KITTI 2015 frames with their real scans, the other tune scenes under "
          "each simulated Lidar error model. 'versions' holds every held-out group's figures "
-         "(leave one drive, scene or error model out); settings.margin ({margin}) is the "
-         "smallest margin worse than the rule on no group: where the model's choice is not "
-         "that far from one half the rule's choice stands. 'fitted for' says what it was "
+         "(leave one drive, scene or error model out); settings.margin ({margin}: towards "
+         "the network, towards the other candidate) is, of the margins worse than the rule on "
+         "no group, the one with the lowest bad-3: where the model's choice is not that far "
+         "from one half the rule's choice stands. 'fitted for' says what it was "
          "fitted on; 'calibration' holds the isotonic curves of the held-out pixels (key "
          "'rule' for the rule's choice, 'learned' for the choice alone).")
 
@@ -85,21 +86,30 @@ def group_lines(rows: dict, keys: tuple[str, ...] = KEYS) -> tuple[list[str], di
     return lines, figures
 
 
-def choose_margin(figures: dict, margins: list[float]) -> tuple[float | None, bool]:
-    """The learned merge to ship: the choice alone, else the smallest margin (the most
-    overruling), that is worse than the rule (bad-3 or D1) on no held-out group of any kind;
-    with none such, the one worse on the fewest groups. Returns ``(margin or None, whether
-    it is worse on no group)``."""
-    options = [None] + sorted(margins)
-    worse = {}
+def margin_grid(values: list[float]) -> list[tuple[float, float]]:
+    """Every ``(towards the network, towards the other candidate)`` pair of ``values``."""
+    return [(up, down) for up in sorted(values) for down in sorted(values)]
+
+
+def choose_margin(figures: dict, grid: list[tuple[float, float]]
+                  ) -> tuple[tuple[float, float] | None, bool]:
+    """The learned merge to ship: of the choice alone (None) and the margins of ``grid``,
+    those worse than the rule (bad-3 or D1) on no held-out group of any kind, the one with
+    the lowest bad-3 (the mean over the kinds of the mean over their groups); with none such,
+    the one worse on the fewest groups. Returns ``(margin or None, whether it is worse on no
+    group)``."""
+    options = [None] + list(grid)
+    worse, mean = {}, {}
+    kinds = [entry for entry in figures.values() if "groups" in entry]
     for option in options:
-        key = "learned" if option is None else f"learned@{option:g}"
-        worse[option] = sum(len(groups) for entry in figures.values() if "groups" in entry
+        key = margin_key(option)
+        worse[option] = sum(len(groups) for entry in kinds
                             for groups in entry["worse than the rule"][key].values())
+        mean[option] = float(np.mean([entry["mean"][key] for entry in kinds]))
     clean = [o for o in options if worse[o] == 0]
     if clean:
-        return clean[0], True
-    return min(options, key=lambda o: (worse[o], -1 if o is None else o)), False
+        return min(clean, key=lambda o: mean[o]), True
+    return min(options, key=lambda o: (worse[o], mean[o])), False
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -112,9 +122,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--hidden", type=int, default=32)
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--pixels", type=int, default=2500, help="samples of each version")
-    parser.add_argument("--margins", type=float, nargs="*", default=[0.3, 0.35, 0.4, 0.45],
+    parser.add_argument("--margins", type=float, nargs="*", default=[0.2, 0.3, 0.4, 0.45],
                         help="also judge the learned choice overruling the rule only where "
-                        "it is this sure (|p - 1/2| above the margin)")
+                        "it is this sure: every pair (up, down) of these values, the network "
+                        "taken where the rule did not above 1/2 + up, the other candidate "
+                        "where the rule took the network below 1/2 - down")
     parser.add_argument("--out", default=None, help="write the final merge here (safetensors)")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
@@ -122,9 +134,10 @@ def main(argv: list[str] | None = None) -> dict:
     maps = tune_maps(args)
     settings = {"hidden": args.hidden, "steps": args.steps, "pixels_per_version": args.pixels}
     started = time.perf_counter()
+    grid = margin_grid(args.margins)
     held_out = leave_one_group_out(maps, args.pixels, hidden=args.hidden, steps=args.steps,
-                                   margins=args.margins)
-    keys = KEYS + tuple(f"learned@{m:g}" for m in args.margins)
+                                   margins=grid)
+    keys = KEYS + tuple(margin_key(m) for m in grid)
     lines, figures = group_lines(held_out.rows, keys)
     print("\n".join(lines))
     for kind, entry in figures.items():
@@ -133,10 +146,11 @@ def main(argv: list[str] | None = None) -> dict:
             f"{k} {mean[k]:.4f} / D1 {mean[k + ' d1']:.4f}" for k in keys)
             + f"; worse than the rule on {entry['worse than the rule']}")
     print(f"({time.perf_counter() - started:.0f} s)")
-    margin, qualifies = choose_margin(figures, args.margins)
-    settings["margin"] = margin
-    figures["chosen"] = {"margin": margin, "worse than the rule on no group": qualifies}
-    print(f"chosen: {'the choice alone' if margin is None else f'margin {margin:g}'}; "
+    margin, qualifies = choose_margin(figures, grid)
+    settings["margin"] = None if margin is None else list(margin)
+    figures["chosen"] = {"margin": settings["margin"],
+                         "worse than the rule on no group": qualifies}
+    print(f"chosen: {margin_key(margin)}; "
           f"{'worse than the rule on no held-out group' if qualifies else 'worse than the rule on some group: not to be the default'}")
     curves = calibration(held_out)
     for merge, sources in held_out.taken.items():

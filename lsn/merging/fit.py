@@ -26,7 +26,7 @@ from lsn.errors import InputError
 from lsn.merging.base import Merged
 from lsn.merging.calibration import WITHIN, Table, isotonic
 from lsn.merging.evidence import FEATURES, evidence
-from lsn.merging.merge_model import SOURCES, MergeModel, MergeNet, choose
+from lsn.merging.merge_model import SOURCES, Margin, MergeModel, MergeNet, choose, margins
 from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from lsn.config.registries import MERGES
 from lsn.pipeline.fusion import GUIDE_LIDAR, checked_lidar
@@ -317,15 +317,26 @@ class HeldOut:
     taken: dict[str, dict[str, tuple[list[np.ndarray], list[np.ndarray]]]]
 
 
+def margin_key(margin: Margin | None) -> str:
+    """The name of the learned merge with ``margin`` (:func:`leave_one_group_out`'s rows):
+    ``"learned"`` (None: the choice alone), ``"learned@0.45"``, ``"learned@0.3/0.2"`` (towards
+    the network / towards the other candidate)."""
+    if margin is None:
+        return "learned"
+    up, down = margins(margin)
+    return f"learned@{up:g}" if up == down else f"learned@{up:g}/{down:g}"
+
+
 def leave_one_group_out(maps: Sequence[SceneMaps], pixels: int = 20000,
                         extra: Sequence[SceneMaps] = (), *, kinds: Sequence[str] = (
-                            "drive", "scene", "error model"), margins: Sequence[float] = (),
+                            "drive", "scene", "error model"), margins: Sequence[Margin] = (),
                         **train_options: Any) -> HeldOut:
     """The learned merge trained without each fold of :func:`folds` (and on ``extra``:
     training frames, never judged; ``pixels`` samples of each version), judged on the fold,
     with the rule beside it (:class:`HeldOut`; the calibration pixels from the drive and
     scene folds, where each version is held out once); each of ``margins`` adds the learned
-    choice overruling the rule only where it is that sure (``"learned@0.2"``)."""
+    choice overruling the rule only where it is that sure (:func:`margin_key`:
+    ``"learned@0.2"``, ``"learned@0.3/0.2"``)."""
     rows: dict[str, dict[str, dict[str, float]]] = {}
     taken = {merge: {s: ([], []) for s in SOURCES} for merge in ("rule", "learned")}
     rng = np.random.default_rng(0)
@@ -340,8 +351,8 @@ def leave_one_group_out(maps: Sequence[SceneMaps], pixels: int = 20000,
             learned = choose(m.network, m.classical, m.fill, p)
             maps_of = {"rule": m.rule, "learned": learned.disparity, "network": m.network,
                        "oracle": oracle(m.network, m.classical, m.gt), "oracle3": oracle3(m),
-                       **{f"learned@{margin:g}": choose(m.network, m.classical, m.fill, p,
-                                                        rule=m.source, margin=margin).disparity
+                       **{margin_key(margin): choose(m.network, m.classical, m.fill, p,
+                                                     rule=m.source, margin=margin).disparity
                           for margin in margins}}
             judged_rows[m.name] = {**{k: bad3(v, m.gt) for k, v in maps_of.items()},
                                    **{f"{k} d1": d1(v, m.gt) for k, v in maps_of.items()}}

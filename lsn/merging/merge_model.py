@@ -76,9 +76,10 @@ class MergeModel:
 
     net: MergeNet
     calibration: dict[str, Table] = field(default_factory=dict)
-    margin: float | None = None
-    """Where given, the learned merge's choice overrules the rule only where it is more than
-    this from one half (:func:`choose`); None: the choice alone."""
+    margin: Margin | None = None
+    """Where given, the learned merge's choice overrules the rule only where it is that sure
+    (:func:`choose`: one margin, or one towards the network and one towards the other
+    candidate); None: the choice alone."""
     fitted_for: dict = field(default_factory=dict)
     """What it was fitted for (its JSON's "fitted for": the network's weights by sha256, the
     matcher, the guiding Lidar, the scale, the Lidar kinds); empty where its file says
@@ -120,6 +121,20 @@ PIXEL_BLOCK = 16384
 the cache (KITTI frame, 466k pixels: bench_merge.py)."""
 
 
+Margin = float | tuple[float, float]
+"""How far from one half the choice must be to overrule the rule (:func:`choose`): one
+margin both ways, or ``(towards the network, towards the other candidate)``."""
+
+
+def margins(margin: Margin) -> tuple[float, float]:
+    """``(towards the network, towards the other candidate)`` of a :data:`Margin` (a JSON list
+    too)."""
+    if isinstance(margin, (int, float)):
+        return float(margin), float(margin)
+    up, down = margin
+    return float(up), float(down)
+
+
 def load_merge_model(path: str | Path) -> MergeModel:
     """A :class:`MergeModel` from a safetensors file (``hidden`` and the calibrations from
     the JSON beside it; none there: raw probabilities)."""
@@ -142,8 +157,9 @@ def load_merge_model(path: str | Path) -> MergeModel:
         raise InputError(f"weights: {str(path)!r} is not a learned merge of "
                          f"{len(FEATURES)} features and {len(SOURCES)} or {len(OUTPUTS)} "
                          f"outputs ({error})") from None
+    margin = meta.get("settings", {}).get("margin")
     return MergeModel(net.eval(), meta.get("calibration", {}),
-                      meta.get("settings", {}).get("margin"), meta.get("fitted for", {}))
+                      None if margin is None else margins(margin), meta.get("fitted for", {}))
 
 
 @lru_cache(maxsize=1)
@@ -154,12 +170,14 @@ def shipped() -> MergeModel:
 
 def choose(network: np.ndarray, classical: ClassicalDisparity, fill: np.ndarray,
            p: np.ndarray, fill_holes: bool = False, rule: np.ndarray | None = None,
-           margin: float = 0.0) -> Merged:
+           margin: Margin = 0.0) -> Merged:
     """The merge of the candidates by the probabilities ``p`` (H, W, O) of :data:`OUTPUTS`
     (module): the network where the choice is above one half, else the other candidate (with
     three outputs: the likeliest of the heads); with ``fill_holes`` the fill in every hole.
     Given the rule's ``source`` (``rule``, (H, W)), the choice overrules it only where it is
-    sure, more than ``margin`` from one half; elsewhere the rule's choice stands. Its
+    sure: it takes the network where the rule did not if the choice is above 1/2 + ``up``, and
+    the other candidate where the rule took the network if below 1/2 - ``down`` (``margin``:
+    one value both ways, or ``(up, down)``); elsewhere the rule's choice stands. Its
     confidence is the raw p of what each pixel took."""
     valid = np.asarray(classical.valid, bool)
     heads = p[..., :len(SOURCES)]
@@ -167,9 +185,11 @@ def choose(network: np.ndarray, classical: ClassicalDisparity, fill: np.ndarray,
         source = np.zeros(network.shape, np.uint8)
     elif p.shape[-1] == len(OUTPUTS):
         other = np.where(valid, CLASSICAL, FILL).astype(np.uint8)
-        take = p[..., 3] > 0.5
+        choice = p[..., 3]
+        take = choice > 0.5
         if rule is not None:
-            take = np.where(np.abs(p[..., 3] - 0.5) > margin, take, rule == NETWORK)
+            up, down = margins(margin)
+            take = np.where(rule == NETWORK, ~(choice < 0.5 - down), choice > 0.5 + up)
         source = np.where(take & ~(fill_holes & ~valid), NETWORK, other)
     else:
         scored = np.stack([np.where(fill_holes & ~valid, -1.0, heads[..., 0]),

@@ -66,10 +66,11 @@ MERGE = "learned"
 """The merge :func:`fuse` uses by default (:data:`lsn.MERGES`): the learned merge
 (:mod:`lsn.merging.learned`), which keeps the hand-written rule's choice
 (:mod:`lsn.merging.confidence_merge`, ``merge="confidence"``) but where its model is sure
-(more than 0.45 from one half). Chosen on the tune split, leave-one-group-out over its 4
-drives, 10 other scenes and 6 simulated Lidar error models (``docs/accuracy.md``, issue 37):
-better than the rule overall and worse on none of the 20 groups (the choice alone, or a
-smaller margin, gained more on the drives but lost on some indoor scenes)."""
+(the network where the rule did not take it above a choice of 0.95, the other candidate where
+the rule took the network below 0.1). Chosen on the tune split, leave-one-group-out over its
+4 drives, 10 other scenes and 6 simulated Lidar error models (``docs/accuracy.md``, issue 37):
+of the margins worse than the rule on none of the 20 groups, the best overall (the choice
+alone, or smaller margins, gained more on the drives but lost on some indoor scenes)."""
 
 CLASSICAL_MATCHER = "census-sgm"
 """The classical matcher :func:`fuse` merges with by default (:mod:`lsn.classical`): census +

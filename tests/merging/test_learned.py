@@ -81,6 +81,33 @@ def test_choose_by_the_choice():
         [[1.0, 20.0, 9.0, 9.0]]
 
 
+def test_choose_overrules_the_rule_by_a_margin_each_way():
+    """Against a loop: where the rule took the network the choice takes the other candidate
+    only below 1/2 - down; where it did not, the network only above 1/2 + up; one margin is
+    both ways."""
+    from lsn.merging.merge_model import margins
+
+    rng = np.random.default_rng(0)
+    shape = (6, 9)
+    network = rng.uniform(1, 30, shape).astype(np.float32)
+    found = classical(rng.uniform(1, 30, shape), rng.random(shape) < 0.6)
+    fill = rng.uniform(1, 30, shape).astype(np.float32)
+    p = rng.random(shape + (4,)).astype(np.float32)
+    rule = rng.choice([NETWORK, CLASSICAL, FILL], shape).astype(np.uint8)
+    for margin in (0.0, 0.2, (0.3, 0.1), (0.1, 0.4), (0.5, 0.5)):
+        up, down = margins(margin)
+        out = choose(network, found, fill, p, rule=rule, margin=margin)
+        for i, j in np.ndindex(shape):
+            other = CLASSICAL if found.valid[i, j] else FILL
+            c = p[i, j, 3]
+            took_net = c >= 0.5 - down if rule[i, j] == NETWORK else c > 0.5 + up
+            assert out.source[i, j] == (NETWORK if took_net else other), (margin, i, j)
+    assert margins(0.45) == (0.45, 0.45) and margins([0.3, 0.2]) == (0.3, 0.2)
+    # (0.5, 0.5): never overruled, the rule's choice of the network or not everywhere
+    np.testing.assert_array_equal(choose(network, found, fill, p, rule=rule,
+                                         margin=(0.5, 0.5)).source == NETWORK, rule == NETWORK)
+
+
 def test_choose_takes_the_likeliest_of_three():
     network = np.array([[1.0, 2.0, 3.0, 4.0]], np.float32)
     found = classical(np.array([[10.0, 20.0, 0.0, 0.0]]), [[1, 1, 0, 0]])
