@@ -237,9 +237,9 @@ def check_committed(module, text: str, curves: list[str]) -> None:
     assert ("Every pair the paper orders is told apart at this scale." in text) != apart
 
 
-PLANE_PAIR_SEEDS = (0, 1)
+PLANE_PAIR_SEEDS = (0, 1, 2)
 """The seeds of Table 5's plane pair (all four terms against L_w + L_s + L_l) whose runs are
-committed finished: a third seed of that pair alone is due (run-issue41.sh trains it)."""
+committed finished: a third seed of that pair alone (run-issue41.sh's last phase)."""
 
 
 def committed_smoke(example, capsys, tmp_path, name: str, *options: str):
