@@ -81,8 +81,12 @@ def _conv(x: Tensor, weight: Tensor, stride: int, pad: int) -> Tensor:
         return F.conv2d(x, weight, None, stride, pad)
     width = (x.shape[-1] + 2 * pad - k) // stride + 1
     padded = F.pad(x, (pad, pad))
-    columns = torch.cat([padded[..., j:j + stride * (width - 1) + 1:stride]
-                         for j in range(k)], dim=1)  # (B, k, H, W'): channel j, column shift j
+    # (B, k, H, W'), channel j the columns shifted by j, stored channels-last: oneDNN runs
+    # this convolution 3x faster so; float64's (no oneDNN) backward wants it contiguous
+    columns = torch.stack([padded[:, 0, :, j:j + stride * (width - 1) + 1:stride]
+                           for j in range(k)], dim=-1).permute(0, 3, 1, 2)
+    if columns.dtype == torch.float64:
+        columns = columns.contiguous()
     return F.conv2d(columns, weight[:, 0].transpose(1, 2).unsqueeze(-1), None, (stride, 1),
                     (pad, 0))
 
@@ -91,14 +95,29 @@ def box_count(mask: Tensor, k: int, stride: int = 1) -> Tensor:
     """The sum of ``mask`` (B, 1, H, W) under a ``k x k`` window, zero padding ``(k-1)/2``
     ("same"), at ``stride``: (B, 1, H', W'), the shape of ``F.conv2d`` with that kernel.
 
-    As two 1D sums (a row of ``k`` ones, then a column): exact for a 0/1 mask in any
-    order of summation, and about 15x faster on a CPU than the ``k x k`` convolution of one
-    channel at 11x11, which oneDNN runs slowly on a 1-channel input.
+    As two 1D window sums (along the rows, then the columns), each the difference of two
+    running sums (:func:`_window_sums`). For a 0/1 mask every partial sum is an integer
+    below 2^24, so the counts are exact, equal to the ``k x k`` convolution of ones in any
+    order of summation; 15-40x faster on a CPU than that convolution (oneDNN runs a
+    1-channel input slowly: 22 ms against 0.6 ms at 384 x 1248, 11 x 11).
     """
     pad = (k - 1) // 2
-    row = torch.ones(1, 1, 1, k, dtype=mask.dtype, device=mask.device)
-    across = F.conv2d(mask, row, None, (1, stride), (0, pad))
-    return F.conv2d(across, row.transpose(2, 3), None, (stride, 1), (pad, 0))
+    return _window_sums(_window_sums(mask, -1, k, stride, pad), -2, k, stride, pad)
+
+
+def _window_sums(x: Tensor, dim: int, k: int, stride: int, pad: int) -> Tensor:
+    """Sums of ``k`` neighbours along ``dim`` with ``pad`` zeros each side, at ``stride``
+    (a 1D convolution of ones): ``S[j s + k] - S[j s]`` of the running sum ``S`` (in
+    float32 at least: a bfloat16 running sum would round above 256), in ``x``'s dtype."""
+    length = (x.shape[dim] + 2 * pad - k) // stride + 1
+    widths = [0, 0] * (x.dim() - 1 - dim % x.dim()) + [pad + 1, pad]  # S[0] = 0
+    running = F.pad(x, widths).cumsum(dim, dtype=torch.promote_types(x.dtype, torch.float32))
+    at = [slice(None)] * x.dim()
+    at[dim] = slice(k, k + stride * (length - 1) + 1, stride)
+    ends = running[tuple(at)]
+    at[dim] = slice(0, stride * (length - 1) + 1, stride)
+    starts = running[tuple(at)]
+    return (ends - starts).to(x.dtype)
 
 
 class SparseConv2d(nn.Module):

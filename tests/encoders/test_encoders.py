@@ -7,7 +7,7 @@ from torch.autograd import gradcheck
 
 from lsn.encoders import (DenseResNetEncoder, NoLidarEncoder, PSMEncoder, SparseConv2d,
                           SparseConvEncoder, sparse_conv2d)
-from lsn.encoders.sparse_conv import SparseConvSpec, box_count
+from lsn.encoders.sparse_conv import SparseConvSpec, _conv, box_count
 from lsn.config.spec import SpecError
 
 
@@ -107,16 +107,36 @@ def test_sparse_conv_matches_brute_force(stride, k, channels):
     torch.testing.assert_close(got2, got, rtol=1e-10, atol=1e-10)
 
 
-@pytest.mark.parametrize("size", [(7, 9), (12, 17), (5, 4)])
-@pytest.mark.parametrize("k, stride", [(3, 1), (5, 2), (7, 2), (11, 1)])
-def test_box_count_is_the_ones_convolution_exactly(size, k, stride):
+@pytest.mark.parametrize("size", [(7, 9), (12, 17), (5, 4), (3, 40)])
+@pytest.mark.parametrize("k, stride", [(3, 1), (5, 2), (7, 2), (11, 1), (11, 3)])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64, torch.bfloat16])
+def test_box_count_is_the_ones_convolution_exactly(size, k, stride, dtype):
     g = torch.Generator().manual_seed(k + stride)
-    mask = (torch.rand(2, 1, *size, generator=g) < 0.3).float()
+    mask = (torch.rand(2, 1, *size, generator=g) < 0.3).to(dtype)
     ones = torch.ones(1, 1, k, k)
-    want = F.conv2d(mask, ones, None, stride, (k - 1) // 2)
+    want = F.conv2d(mask.float(), ones, None, stride, (k - 1) // 2).to(dtype)
     got = box_count(mask, k, stride)
-    assert got.shape == want.shape
+    assert got.shape == want.shape and got.dtype == dtype
     assert torch.equal(got, want)  # integers: exact, whatever the order of summation
+
+
+def test_box_count_stays_exact_where_a_bfloat16_running_sum_would_round():
+    # a row of 2,000 ones: a running sum in bfloat16 stops counting at 256
+    mask = torch.ones(1, 1, 3, 2000, dtype=torch.bfloat16)
+    got = box_count(mask, 11)
+    assert torch.equal(got.float(), F.conv2d(mask.float(), torch.ones(1, 1, 11, 11), None, 1, 5))
+
+
+@pytest.mark.parametrize("stride, k", [(1, 11), (2, 7), (1, 3)])
+def test_one_channel_float32_convolution_matches_the_plain_one(stride, k):
+    # float32 takes the channels-last columns (oneDNN's fast path), float64 the contiguous
+    g = torch.Generator().manual_seed(k)
+    x = torch.randn(1, 1, 20, 37, generator=g) * (torch.rand(1, 1, 20, 37, generator=g) < 0.2)
+    weight = torch.randn(4, 1, k, k, generator=g)
+    got = _conv(x, weight, stride, (k - 1) // 2)
+    want = F.conv2d(x.double(), weight.double(), None, stride, (k - 1) // 2)
+    assert got.dtype == torch.float32 and got.shape == want.shape
+    torch.testing.assert_close(got.double(), want, rtol=1e-5, atol=1e-5)
 
 
 def test_sparse_conv_gradcheck_float64():
