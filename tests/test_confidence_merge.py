@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from lsn.classical.base import ClassicalDisparity
-from lsn.merging.base import CLASSICAL, FILL, NETWORK, matching_cost
+from lsn.merging.base import CLASSICAL, FILL, NETWORK, box_mean, grey_image, matching_cost
+from lsn.classical.fill import fill_holes
 from lsn.merging.confidence_merge import confidence_merge
 
 from pairs import shifted_pair
@@ -108,3 +109,53 @@ def test_where_the_network_is_unsure_a_valid_classical_pixel_wins_even_at_a_high
     assert (merged.source[inner[0]] == NETWORK).all()
     assert (merged.source[:, 40:] == CLASSICAL).all()
     assert np.allclose(merged.disparity[:, 40:], 9.0)
+
+
+@pytest.mark.parametrize("size", [3, 5, 7])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.uint8])
+def test_box_mean_is_the_window_mean_with_the_border_mirrored(size, dtype):
+    rng = np.random.default_rng(size)
+    image = (rng.random((6, 9)) * 200).astype(dtype)[:, 1:]  # a strided view, as callers pass
+    half = size // 2
+    padded = np.pad(image.astype(np.float64), half, mode="symmetric")  # d c b a | a b c d
+    want = np.array([[padded[y:y + size, x:x + size].mean() for x in range(image.shape[1])]
+                     for y in range(image.shape[0])])
+    got = box_mean(image, size)
+    assert got.shape == image.shape
+    assert got.dtype == (np.float64 if dtype == np.float64 else np.float32)
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-4)
+
+
+def test_the_cost_and_fill_a_caller_gives_are_what_the_rule_computes():
+    left, right, truth = shifted_pair(6, height=30, width=60)
+    rng = np.random.default_rng(0)
+    net = (truth + rng.normal(0, 2, truth.shape)).clip(0).astype(np.float32)
+    found = np.where(rng.random(truth.shape) < 0.6, truth + rng.normal(0, 1, truth.shape), 0)
+    sg = classical(found.clip(0))
+    c_net = rng.random(truth.shape).astype(np.float32)  # unsure pixels: holes take the fill
+    plain = confidence_merge(net, sg, left, right, network_confidence=c_net)
+    grey = [x.mean(2).astype(np.float32) for x in (left, right)]
+    given = confidence_merge(net, sg, left, right, network_confidence=c_net,
+                             network_cost=matching_cost(*grey, net),
+                             background=fill_holes(np.where(sg.valid, sg.disparity, 0.0)))
+    assert (plain.source == FILL).any() and (plain.source == CLASSICAL).any()
+    np.testing.assert_array_equal(given.source, plain.source)
+    np.testing.assert_array_equal(given.disparity, plain.disparity)
+    wrong = confidence_merge(net, sg, left, right, network_confidence=c_net,
+                             background=np.full(truth.shape, 99.0, np.float32))
+    assert (wrong.disparity[plain.source == FILL] == 99.0).all()  # the given fill is used
+
+
+@pytest.mark.parametrize("dtype, channels", [(np.uint8, 3), (np.uint16, 3), (np.float32, 3),
+                                             (np.float64, 3), (np.float64, 4), (np.uint8, 1)])
+def test_grey_image_is_the_float32_channels_mean(dtype, channels):
+    rng = np.random.default_rng(channels)
+    image = (rng.random((5, 7, channels)) * 250).astype(dtype)
+    if channels == 1:
+        image = image[..., 0]
+    want = image.astype(np.float32) if channels == 1 else image.astype(np.float32).mean(axis=2)
+    got = grey_image(image, "left", (5, 7))
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, want)  # bit for bit: the merge's costs read it
+    with pytest.raises(ValueError, match=r"left: expected an image of size \(5, 8\)"):
+        grey_image(image, "left", (5, 8))

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from lsn.errors import InputError
 
@@ -47,8 +47,14 @@ def grey_image(image: np.ndarray, name: str, shape: tuple[int, int]) -> np.ndarr
     if image.shape[:2] != shape or image.ndim not in (2, 3):
         raise InputError(f"{name}: expected an image of size {shape} (the network's), got "
                          f"shape {image.shape}")
-    grey = image.astype(np.float32)
-    return grey.mean(axis=2) if grey.ndim == 3 else grey
+    if image.ndim == 2:
+        return image.astype(np.float32)
+    # the channels' sum in the order of NumPy's mean, over 3 (twice mean(axis=2)'s speed)
+    grey = image[..., 0].astype(np.float32)
+    for channel in range(1, image.shape[2]):
+        np.add(grey, image[..., channel], out=grey, dtype=np.float32)
+    grey /= np.float32(image.shape[2])
+    return grey
 
 
 def matching_cost(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
@@ -74,8 +80,18 @@ def matching_cost(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
     hi = np.clip(lo + 1, 0, width - 1)
     rows = np.arange(height)[:, None]
     warped = (1 - frac) * right[rows, lo] + frac * right[rows, hi]
-    error = np.abs((left - ndimage.uniform_filter(left, window))
-                   - (warped - ndimage.uniform_filter(warped, window)))
-    cost = ndimage.uniform_filter(error, window)
+    error = np.abs((left - box_mean(left, window)) - (warped - box_mean(warped, window)))
+    cost = box_mean(error, window)
     cost[x < 0] = np.inf
     return cost.astype(np.float32)
+
+
+def box_mean(image: np.ndarray, size: int) -> np.ndarray:
+    """The mean of each ``size x size`` window of a (H, W) map, the border mirrored (``d c b a
+    | a b c d``: SciPy's ``uniform_filter`` with its default ``mode="reflect"``), in the
+    map's float dtype (float32 for any other). OpenCV's box filter: 2x SciPy's speed on a
+    KITTI frame."""
+    image = np.ascontiguousarray(image)
+    if image.dtype not in (np.float32, np.float64):
+        image = image.astype(np.float32)
+    return cv2.blur(image, (size, size), borderType=cv2.BORDER_REFLECT)

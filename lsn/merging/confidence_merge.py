@@ -71,7 +71,9 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
                      left: np.ndarray | None = None, right: np.ndarray | None = None, *,
                      min_confidence: float = MIN_CONFIDENCE, window: int = WINDOW,
                      fill_holes: bool = False, network_confidence: np.ndarray | None = None,
-                     min_network_confidence: float = MIN_NETWORK_CONFIDENCE) -> Merged:
+                     min_network_confidence: float = MIN_NETWORK_CONFIDENCE,
+                     network_cost: np.ndarray | None = None,
+                     background: np.ndarray | None = None) -> Merged:
     """Merge the network's disparity with a classical one (see the module).
 
     Args:
@@ -87,6 +89,11 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
             is below ``min_network_confidence`` the classical disparity (where valid) or its
             background fill (where not) stands in for the network; None: the network is
             trusted everywhere.
+        network_cost, background: what a caller that has them already gives (the learned
+            merge's evidence): the :func:`~lsn.merging.base.matching_cost` of ``network`` at
+            ``window`` and the classical map's background fill
+            (:func:`lsn.classical.fill.fill_holes` of its valid pixels), (H, W) each; None:
+            computed here.
 
     Returns:
         A :class:`~lsn.merging.base.Merged` (its ``confidence`` None).
@@ -119,13 +126,17 @@ def confidence_merge(network: np.ndarray, classical: ClassicalDisparity | None,
     if left is not None:
         grey = [grey_image(x, n, network.shape) for x, n in ((left, "left"), (right, "right"))]
         candidate = np.where(take, disparity, network)
-        better = matching_cost(*grey, candidate, window) <= matching_cost(*grey, network, window)
+        if network_cost is None:
+            network_cost = matching_cost(*grey, network, window)
+        better = matching_cost(*grey, candidate, window) <= network_cost
         take &= better | unsure
     out[take] = disparity[take]
     source[take] = CLASSICAL
     holes = ~valid & (unsure | fill_holes)  # without a Lidar every hole takes the fill
     if holes.any() and valid.any():  # nothing to fill from: the network
-        out[holes] = fill.fill_holes(np.where(valid, disparity, 0.0))[holes]
+        if background is None:
+            background = fill.fill_holes(np.where(valid, disparity, 0.0))
+        out[holes] = background[holes]
         source[holes] = FILL
     return Merged(out, source)
 

@@ -23,7 +23,7 @@ from scipy import ndimage
 
 from lsn.classical.base import ClassicalDisparity
 from lsn.classical.fill import fill_holes
-from lsn.merging.base import grey_image, matching_cost
+from lsn.merging.base import box_mean, grey_image, matching_cost
 
 FEATURES = ("network", "other", "classical valid", "gap", "relative gap",
             "network confidence", "classical confidence", "network cost", "other cost",
@@ -38,14 +38,16 @@ LIDAR_REACH = 10.0
 
 
 def _clip(value: np.ndarray, low: float, high: float) -> np.ndarray:
-    return np.clip(np.nan_to_num(value, nan=high, posinf=high, neginf=low), low, high)
+    """``value`` clipped to [low, high], NaN as ``high`` (infinities clip to the bounds)."""
+    out = np.clip(value, low, high)
+    out[np.isnan(out)] = high
+    return out
 
 
 def _roughness(disparity: np.ndarray, size: int = 5) -> np.ndarray:
     """The local standard deviation of a map in a ``size x size`` window, px."""
-    mean = ndimage.uniform_filter(disparity, size)
-    return np.sqrt(np.maximum(ndimage.uniform_filter(disparity * disparity, size) - mean ** 2,
-                              0.0))
+    mean = box_mean(disparity, size)
+    return np.sqrt(np.maximum(box_mean(disparity * disparity, size) - mean ** 2, 0.0))
 
 
 def _lidar_channels(lidar: np.ndarray | None, network: np.ndarray, other: np.ndarray
@@ -73,7 +75,8 @@ def _lidar_channels(lidar: np.ndarray | None, network: np.ndarray, other: np.nda
 
 def evidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarray,
              right: np.ndarray, network_confidence: np.ndarray,
-             lidar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+             lidar: np.ndarray | None = None, *, network_cost: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
     """``(features, fill)``: the (H, W, F) evidence of :data:`FEATURES` and the classical
     map's background fill (:func:`lsn.classical.fill.fill_holes`, the candidate in the
     matcher's holes).
@@ -84,6 +87,9 @@ def evidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarra
         left, right: the pair at that size, uint8 (H, W, 3) or (H, W).
         network_confidence: (H, W) c_net in [0, 1].
         lidar: (H, W) the (checked) Lidar, px, 0 = no point; None: none.
+        network_cost: (H, W) ``matching_cost`` of the network's disparity (window
+            :data:`~lsn.merging.base.WINDOW`) when the caller has it (the learned merge,
+            which gives it to the rule too); None: computed here.
     """
     shape = network.shape
     height, width = shape
@@ -92,7 +98,7 @@ def evidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarra
     d_cls = np.where(valid, classical.disparity, 0.0).astype(np.float32)
     fill = fill_holes(d_cls) if (d_cls > 0).any() else network.copy()  # nothing to fill from
     other = np.where(valid, d_cls, fill).astype(np.float32)
-    cost_net = matching_cost(*grey, network)
+    cost_net = matching_cost(*grey, network) if network_cost is None else network_cost
     cost_other = matching_cost(*grey, other)
     finite = cost_net[np.isfinite(cost_net)]
     scale = (float(np.median(finite)) if finite.size else 1.0) + 1e-3

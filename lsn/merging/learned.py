@@ -24,7 +24,7 @@ from lsn.classical.base import ClassicalDisparity
 from lsn.config.registries import MERGES
 from lsn.config.spec import Spec, validate
 from lsn.errors import InputError
-from lsn.merging.base import Merged
+from lsn.merging.base import Merged, grey_image, matching_cost
 from lsn.merging.confidence_merge import ConfidenceMerge, confidence_merge
 from lsn.merging.evidence import evidence
 from lsn.merging.merge_model import choose, load_merge_model, shipped
@@ -69,12 +69,17 @@ class LearnedMerge:
         if fill_holes:  # no Lidar: not what the model was fitted for (its file says so)
             return ConfidenceMerge()(network, classical, left, right, fill_holes=True,
                                      network_confidence=network_confidence, score=score)
-        features, fill = evidence(network, classical, left, right, network_confidence, lidar)
+        # the network's matching cost and the classical fill serve the evidence and the rule
+        grey = [grey_image(x, n, network.shape) for x, n in ((left, "left"), (right, "right"))]
+        cost = matching_cost(*grey, network)
+        features, fill = evidence(network, classical, left, right, network_confidence, lidar,
+                                  network_cost=cost)
         p = self.model.probabilities(features)
         rule = None
         if self.model.margin is not None:  # the rule's choice, where the model is unsure
             rule = confidence_merge(network, classical, left, right, fill_holes=fill_holes,
-                                    network_confidence=network_confidence).source
+                                    network_confidence=network_confidence, network_cost=cost,
+                                    background=fill).source
         merged = choose(network, classical, fill, p, fill_holes, rule=rule,
                         margin=self.model.margin or 0.0)
         if not score:
