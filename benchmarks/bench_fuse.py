@@ -145,6 +145,29 @@ def _stage_table(runs: dict[str, dict[str, float]]) -> list[str]:
     return lines
 
 
+def kept_memory_rows(frame: tuple, net: torch.nn.Module, repeats: int) -> list[str]:
+    """The first frame's SGBM and ``lsn.fuse(model=net)`` again, after
+    :func:`lsn.keep_freed_memory` (the ``lsn`` command's setting; it stays for the rest of
+    the process, so these rows come last): table rows, or a note where it cannot be set."""
+    import cv2
+
+    label, _, left, right, lidar, top = frame
+    if not lsn.keep_freed_memory():
+        return ["", "(lsn.keep_freed_memory() could not be set here (not glibc, or the "
+                "user's MALLOC_* settings): no rows with freed memory kept)"]
+    top = lsn.fuse(left, right, lidar, model=net, progress=False,
+                   return_details=True).range.max_disparity - 1 if top is None else top
+    sgbm = opencv_sgbm(top)
+    grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in (left, right)]
+    reference = median_seconds(lambda: sgbm.compute(*grey), repeats)
+    seconds = median_seconds(lambda: lsn.fuse(left, right, lidar, model=net, progress=False),
+                             repeats)
+    kept = "freed memory kept (lsn.keep_freed_memory(), the lsn command's setting)"
+    return [f"| {label}, {kept} | OpenCV SGBM | {reference:.3f} | 1.0 | {peak_mb():.0f} |",
+            f"| {label}, {kept} | lsn.fuse(model=net) | {seconds:.3f} | "
+            f"{seconds / reference:.1f} | {peak_mb():.0f} |"]
+
+
 def main(argv: list[str] | None = None) -> str:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -194,6 +217,7 @@ def main(argv: list[str] | None = None) -> str:
                         "lsn.fuse as a user calls it, and with return_details=True, model=net "
                         "(lsn infer's call):", "",
                         *_stage_table({"as called": called, "details": details})]
+    lines += kept_memory_rows(chosen[0], net, args.repeats)
     text = "\n".join(lines + stage_lines + [f"\n({note})" for note in notes])
     print(text)
     if args.plot:

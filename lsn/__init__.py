@@ -33,6 +33,7 @@ from lsn.pipeline.inference import PredictResult, predict  # noqa: E402
 from lsn.pipeline.fusion import FuseResult, fuse  # noqa: E402
 from lsn.rig import Rig, read_rig  # noqa: E402  (your own rig: OpenCV, Kalibr, ROS)
 from lsn.alignment import check_calibration  # noqa: E402  (does the Lidar agree?)
+from lsn.memory import keep_freed_memory  # noqa: E402  (frame after frame: the lsn command's)
 
 __all__ = [
     "CLASSICAL", "COMPLETION", "ENCODERS", "FILTERS", "LOSSES", "MATCHING", "MERGES", "FILTER_PRESETS", "LOSS_PRESETS",
@@ -40,5 +41,5 @@ __all__ = [
     "PredictResult", "Rig", "read_rig", "check_calibration",
     "LsnError", "ModelSpec", "PluginError", "RegistryError", "Spec", "SpecError",
     "UnknownComponentError", "__version__", "build_filter", "build_loss", "build_model",
-    "create_model", "fuse", "list_models", "model_spec", "predict",
+    "create_model", "fuse", "keep_freed_memory", "list_models", "model_spec", "predict",
 ]

@@ -17,6 +17,7 @@ from typing import Sequence
 
 from lsn.commands import COMMANDS, UsageError
 from lsn.errors import LsnError
+from lsn.memory import keep_freed_memory
 
 __all__ = ["UsageError", "main"]
 
@@ -40,6 +41,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    keep_freed_memory()  # a command fuses, trains or evaluates frame after frame
     try:
         return args.run(args)
     except (LsnError, OSError) as error:

@@ -28,6 +28,7 @@ computation.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any, Callable
 
 import torch
@@ -79,11 +80,18 @@ class _RowSoftArgmin(torch.autograd.Function):
         return grad_z, None, None
 
 
-def _rows_softmax(z: Tensor, rows: list[Row]) -> Tensor:
+def _rows_softmax(z: Tensor, rows: list[Row],
+                  out: tuple[Tensor, Tensor] | None = None) -> Tensor:
     """The distributions over D at these output rows, (B, len(rows), W, D): one row from
-    views of its two source rows; several gathered with ``index_select``."""
+    views of its two source rows; several gathered with ``index_select``. ``out``: two
+    (B, 1, W, D) buffers for one row's logits and distribution, without gradients (the
+    same values; on a CPU a fresh 1 MB tensor a row costs its page faults, a third of
+    the rows' time at 384 x 1248, D = 192)."""
     if len(rows) == 1:
         (i0, i1, lam), = rows
+        if out is not None:
+            torch.lerp(z[:, i0:i0 + 1], z[:, i1:i1 + 1], lam, out=out[0])
+            return torch.softmax(out[0], dim=-1, out=out[1])
         logits = torch.lerp(z[:, i0:i0 + 1], z[:, i1:i1 + 1], lam)
     else:
         i0, i1, lam = zip(*rows)
@@ -152,7 +160,17 @@ def _in_rows(z: Tensor, rows: list[Row], values: Tensor,
         return statistic(_rows_softmax(z, rows[bands[k]:bands[k] + band]), values)
 
     if z.device.type == "cpu" and not _traced() and not torch.compiler.is_compiling():
-        return torch.cat(single_threaded_workers(piece, len(bands)), dim=1)
+        if band > 1 or torch.is_grad_enabled():
+            return torch.cat(single_threaded_workers(piece, len(bands)), dim=1)
+        buffers = threading.local()  # each worker's two (B, 1, W, D) buffers, reused
+
+        def row(k: int) -> Tensor:
+            if not hasattr(buffers, "pair"):
+                shape = (z.shape[0], 1, *z.shape[2:])
+                buffers.pair = z.new_empty(shape), z.new_empty(shape)
+            return statistic(_rows_softmax(z, rows[k:k + 1], buffers.pair), values)
+
+        return torch.cat(single_threaded_workers(row, len(rows)), dim=1)
     return torch.cat([piece(k) for k in range(len(bands))], dim=1)
 
 

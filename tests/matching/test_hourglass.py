@@ -263,6 +263,29 @@ def test_the_rows_on_threads_give_the_one_thread_result(threads):
         torch.set_num_threads(before)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_rows_in_reused_buffers_give_fresh_tensors_values(threads):
+    """Without gradients each worker's rows go through two reused buffers; with them, fresh
+    tensors: the same values bit for bit, every row its own (no buffer read after reuse)."""
+    from lsn.matching import regression
+
+    g = torch.Generator().manual_seed(4)
+    cost = torch.randn(2, 1, 5, 9, 6, generator=g) * 4
+    z, rows, values = regression._width_interpolated(cost, (19, 36), 24)
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        with torch.no_grad():
+            reused = regression._in_rows(z, rows, values, regression._mean_and_std)
+        with torch.enable_grad():
+            fresh = regression._in_rows(z, rows, values, regression._mean_and_std)
+    finally:
+        torch.set_num_threads(before)
+    assert reused.shape == (2, 19, 36, 2)
+    assert torch.equal(reused, fresh)
+    assert not torch.equal(reused[:, 0], reused[:, -1])
+
+
 def test_regression_output_range_dtype_and_errors():
     out = disparity_regression(torch.randn(1, 1, 2, 3, 4).to(torch.bfloat16), (8, 12), 16)
     assert out.dtype == torch.float32 and out.min() >= 0 and out.max() <= 12 + 1e-4
