@@ -165,7 +165,21 @@ def read_raw_image(path: PathLike) -> np.ndarray:
 
 
 def _encode(array: np.ndarray, path: Path) -> bytes:
+    """The file's bytes in the format of its suffix (PNG without one). 8- and 16-bit grey,
+    RGB and RGBA PNGs by OpenCV (about 10x Pillow's speed at its default level: 15-20 ms
+    against 160-320 ms for a KITTI-sized map or image, which ``lsn infer`` writes five of a
+    frame), the rest by imageio."""
     suffix = path.suffix.lower() or ".png"
+    channels = 1 if array.ndim == 2 else array.shape[2]
+    if suffix == ".png" and array.dtype in (np.uint8, np.uint16) and channels in (1, 3, 4):
+        import cv2
+
+        if channels > 1:  # OpenCV stores BGR(A)
+            array = cv2.cvtColor(np.ascontiguousarray(array),
+                                 cv2.COLOR_RGB2BGR if channels == 3 else cv2.COLOR_RGBA2BGRA)
+        done, encoded = cv2.imencode(".png", array)
+        if done:
+            return encoded.tobytes()
     return iio.imwrite("<bytes>", array, extension=suffix)
 
 

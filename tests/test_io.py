@@ -113,6 +113,25 @@ def test_image_round_trip_uint8_and_float(tmp_path):
         write_image(tmp_path / "c.png", image * 2)
 
 
+@pytest.mark.parametrize("shape, dtype, mode", [((5, 7), np.uint8, "L"),
+                                               ((5, 7), np.uint16, "I;16"),
+                                               ((5, 7, 3), np.uint8, "RGB"),
+                                               ((5, 7, 4), np.uint8, "RGBA")])
+def test_pngs_are_written_as_another_decoder_reads_them(shape, dtype, mode):
+    from io import BytesIO
+    from pathlib import Path
+
+    from lsn.io import _encode
+
+    high = 65536 if dtype == np.uint16 else 256
+    array = np.random.default_rng(1).integers(0, high, shape).astype(dtype)
+    data = _encode(array, Path("x.png"))
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    with Image.open(BytesIO(data)) as image:  # Pillow: not the encoder, not lsn's reader
+        assert image.mode == mode
+        np.testing.assert_array_equal(np.asarray(image), array)  # channels in RGB order
+
+
 def test_read_image_handles_16_bit_grey_alpha_and_palette(tmp_path):
     import kornia_rs
 
