@@ -354,3 +354,20 @@ def test_a_users_own_weights_get_no_confidence_and_min_confidence_is_refused(
                                   "--min-confidence", "0.3", *model_args),
                           "--min-confidence 0.3", "withholds the confidence")
     assert not (tmp_path / "b" / "disparity").exists()
+
+
+def test_a_scans_too_near_returns_are_told_once(shared, run_lsn, model_args, tmp_path):
+    """The warning lsn.fuse gives for returns nearer than min_depth (it projects the scan
+    into both views) is said once in the run's output, though the reader thread projects
+    the left view too (to count its points)."""
+    f = kitti_object(shared)
+    scan = np.fromfile(f["bin"], np.float32).reshape(-1, 4)
+    near = np.array([[0.55 + 0.01 * i, 0.0, -0.1, 0.5] for i in range(5)], np.float32)
+    (tmp_path / "scan.bin").write_bytes(np.concatenate([scan, near]).tobytes())
+    code, out, err = run_lsn("infer", f["left"], f["right"], "--lidar", tmp_path / "scan.bin",
+                             "--calib", f["calib"], "--out", tmp_path / "out", "--scale",
+                             SCALE, *model_args)
+    assert code == 0, err
+    said = out + err
+    assert said.count("nearer than min_depth=0.5 m") == 1, said
+    assert "5 nearer than min_depth" in said
