@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from lsn.errors import InputError
@@ -91,6 +90,8 @@ def box_mean(image: np.ndarray, size: int) -> np.ndarray:
     | a b c d``: SciPy's ``uniform_filter`` with its default ``mode="reflect"``), in the
     map's float dtype (float32 for any other). OpenCV's box filter: 2x SciPy's speed on a
     KITTI frame."""
+    import cv2  # on first use, as lsn.classical does
+
     image = np.ascontiguousarray(image)
     if image.dtype not in (np.float32, np.float64):
         image = image.astype(np.float32)
