@@ -82,10 +82,12 @@ def _conv(x: Tensor, weight: Tensor, stride: int, pad: int) -> Tensor:
     width = (x.shape[-1] + 2 * pad - k) // stride + 1
     padded = F.pad(x, (pad, pad))
     # (B, k, H, W'), channel j the columns shifted by j, stored channels-last: oneDNN runs
-    # this convolution 3x faster so; float64's (no oneDNN) backward wants it contiguous
+    # this convolution 3x faster so; where a gradient is wanted, contiguous (PyTorch's own
+    # convolution, which small and float64 inputs get, computes no weight gradient of a
+    # channels-last input)
     columns = torch.stack([padded[:, 0, :, j:j + stride * (width - 1) + 1:stride]
                            for j in range(k)], dim=-1).permute(0, 3, 1, 2)
-    if columns.dtype == torch.float64:
+    if torch.is_grad_enabled():
         columns = columns.contiguous()
     return F.conv2d(columns, weight[:, 0].transpose(1, 2).unsqueeze(-1), None, (stride, 1),
                     (pad, 0))

@@ -128,15 +128,24 @@ def test_box_count_stays_exact_where_a_bfloat16_running_sum_would_round():
 
 
 @pytest.mark.parametrize("stride, k", [(1, 11), (2, 7), (1, 3)])
-def test_one_channel_float32_convolution_matches_the_plain_one(stride, k):
-    # float32 takes the channels-last columns (oneDNN's fast path), float64 the contiguous
+@pytest.mark.parametrize("grad", [False, True])
+def test_one_channel_float32_convolution_matches_the_plain_one(stride, k, grad):
+    # without gradients the columns are channels-last (oneDNN's fast path), with them
+    # contiguous (PyTorch's own convolution gives no weight gradient of channels-last)
     g = torch.Generator().manual_seed(k)
     x = torch.randn(1, 1, 20, 37, generator=g) * (torch.rand(1, 1, 20, 37, generator=g) < 0.2)
-    weight = torch.randn(4, 1, k, k, generator=g)
-    got = _conv(x, weight, stride, (k - 1) // 2)
-    want = F.conv2d(x.double(), weight.double(), None, stride, (k - 1) // 2)
+    weight = torch.randn(4, 1, k, k, generator=g).requires_grad_(grad)
+    with torch.set_grad_enabled(grad):
+        got = _conv(x, weight, stride, (k - 1) // 2)
+        if grad:
+            got.sum().backward()  # small inputs take PyTorch's own convolution
+    want = F.conv2d(x.double(), weight.detach().double(), None, stride, (k - 1) // 2)
     assert got.dtype == torch.float32 and got.shape == want.shape
-    torch.testing.assert_close(got.double(), want, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(got.detach().double(), want, rtol=1e-5, atol=1e-5)
+    if grad:
+        torch.testing.assert_close(weight.grad.double(), F.conv2d(  # d sum / d w: x's windows
+            x.double().transpose(0, 1), torch.ones_like(want).transpose(0, 1), None,
+            1, (k - 1) // 2, stride).transpose(0, 1)[..., :k, :k], rtol=1e-4, atol=1e-4)
 
 
 def test_sparse_conv_gradcheck_float64():
