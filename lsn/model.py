@@ -165,10 +165,10 @@ class LidarStereoNet(nn.Module):
         mask = (lidar > 0).to(lidar.dtype)
         if self.fusion == "early":
             image = torch.cat([image, lidar / self.early_scale], dim=1)
-        if image.device.type == "cpu" and not torch.is_grad_enabled():
-            # oneDNN's 2D convolutions run 1.5x faster on a channels-last image (in training
-            # contiguous: PyTorch's own convolution, which small and float64 inputs get,
-            # computes no weight gradient of a channels-last input)
+        if image.device.type == "cpu" and not self.training and not torch.is_grad_enabled():
+            # inference: oneDNN's 2D convolutions run 1.5x faster on a channels-last image
+            # (PyTorch's own convolution, which small and float64 inputs get, computes no
+            # weight gradient of one; and training's two passes compute alike)
             image = image.contiguous(memory_format=torch.channels_last)
         return torch.cat([self.image_encoder(image), self.lidar_encoder(lidar, mask)], dim=1)
 

@@ -38,7 +38,8 @@ from lsn.config.spec import Spec
 
 
 def sparse_conv2d(x: Tensor, mask: Tensor, weight: Tensor, bias: Tensor | None = None,
-                  stride: int = 1, eps: float = 1e-5) -> tuple[Tensor, Tensor]:
+                  stride: int = 1, eps: float = 1e-5, *, channels_last: bool = False
+                  ) -> tuple[Tensor, Tensor]:
     """Sparsity-invariant convolution with "same" padding.
 
     Args:
@@ -48,6 +49,8 @@ def sparse_conv2d(x: Tensor, mask: Tensor, weight: Tensor, bias: Tensor | None =
         bias: (C_out,) or None.
         stride: the convolution's (and the mask pooling's) stride.
         eps: the smallest count divided by (a guard for regions with no valid input).
+        channels_last: a one-channel input's shifted columns stored channels-last (see
+            :func:`_conv`): for inference only (no weight gradient then).
 
     Returns:
         The features (B, C_out, H', W') and the propagated mask (B, 1, H', W').
@@ -62,7 +65,7 @@ def sparse_conv2d(x: Tensor, mask: Tensor, weight: Tensor, bias: Tensor | None =
     check_shape(mask, "mask", "B, C, H, W", channels=1)
     k = weight.shape[-1]
     pad = (k - 1) // 2
-    out = _conv(x * mask, weight, stride, pad)
+    out = _conv(x * mask, weight, stride, pad, channels_last)
     valid = box_count(mask, k, stride)  # n(u) / C_in
     out = out / (valid * x.shape[1]).clamp_min(eps)
     if bias is not None:
@@ -71,24 +74,24 @@ def sparse_conv2d(x: Tensor, mask: Tensor, weight: Tensor, bias: Tensor | None =
     return out, (valid > 0).to(mask.dtype)
 
 
-def _conv(x: Tensor, weight: Tensor, stride: int, pad: int) -> Tensor:
+def _conv(x: Tensor, weight: Tensor, stride: int, pad: int, channels_last: bool = False
+          ) -> Tensor:
     """``F.conv2d(x, weight, None, stride, pad)``; a one-channel input (the first layer's
     Lidar disparity) as ``k`` channels, its columns shifted by 0 .. k-1, under a ``k x 1``
     kernel: the same sums in another order, and 2-2.6x faster on a CPU at 11x11, which
-    oneDNN runs slowly with one input channel."""
+    oneDNN runs slowly with one input channel. With ``channels_last`` those channels are
+    stored channels-last, 3x faster again in oneDNN; only for inference: PyTorch's own
+    convolution, which small and float64 inputs get, computes no weight gradient of such an
+    input."""
     k = weight.shape[-1]
     if x.shape[1] != 1 or k == 1:
         return F.conv2d(x, weight, None, stride, pad)
     width = (x.shape[-1] + 2 * pad - k) // stride + 1
     padded = F.pad(x, (pad, pad))
-    # (B, k, H, W'), channel j the columns shifted by j, stored channels-last: oneDNN runs
-    # this convolution 3x faster so; where a gradient is wanted, contiguous (PyTorch's own
-    # convolution, which small and float64 inputs get, computes no weight gradient of a
-    # channels-last input)
-    columns = torch.stack([padded[:, 0, :, j:j + stride * (width - 1) + 1:stride]
-                           for j in range(k)], dim=-1).permute(0, 3, 1, 2)
-    if torch.is_grad_enabled():
-        columns = columns.contiguous()
+    shifted = [padded[:, 0, :, j:j + stride * (width - 1) + 1:stride] for j in range(k)]
+    # (B, k, H, W'): channel j the columns shifted by j
+    columns = (torch.stack(shifted, dim=-1).permute(0, 3, 1, 2) if channels_last
+               else torch.stack(shifted, dim=1))
     return F.conv2d(columns, weight[:, 0].transpose(1, 2).unsqueeze(-1), None, (stride, 1),
                     (pad, 0))
 
@@ -141,7 +144,8 @@ class SparseConv2d(nn.Module):
         self.bias = nn.Parameter(torch.zeros(out_channels))
 
     def forward(self, x: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
-        return sparse_conv2d(x, mask, self.conv.weight, self.bias, self.stride)
+        return sparse_conv2d(x, mask, self.conv.weight, self.bias, self.stride,
+                             channels_last=not self.training and not torch.is_grad_enabled())
 
 
 def _odd_kernels(kernels: tuple[int, ...]) -> tuple[int, ...]:

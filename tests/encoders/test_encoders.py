@@ -130,13 +130,13 @@ def test_box_count_stays_exact_where_a_bfloat16_running_sum_would_round():
 @pytest.mark.parametrize("stride, k", [(1, 11), (2, 7), (1, 3)])
 @pytest.mark.parametrize("grad", [False, True])
 def test_one_channel_float32_convolution_matches_the_plain_one(stride, k, grad):
-    # without gradients the columns are channels-last (oneDNN's fast path), with them
+    # for inference the columns are channels-last (oneDNN's fast path), in training
     # contiguous (PyTorch's own convolution gives no weight gradient of channels-last)
     g = torch.Generator().manual_seed(k)
     x = torch.randn(1, 1, 20, 37, generator=g) * (torch.rand(1, 1, 20, 37, generator=g) < 0.2)
     weight = torch.randn(4, 1, k, k, generator=g).requires_grad_(grad)
     with torch.set_grad_enabled(grad):
-        got = _conv(x, weight, stride, (k - 1) // 2)
+        got = _conv(x, weight, stride, (k - 1) // 2, channels_last=not grad)
         if grad:
             got.sum().backward()  # small inputs take PyTorch's own convolution
     want = F.conv2d(x.double(), weight.detach().double(), None, stride, (k - 1) // 2)
