@@ -145,18 +145,17 @@ def _stage_table(runs: dict[str, dict[str, float]]) -> list[str]:
     return lines
 
 
-def kept_memory_rows(frame: tuple, net: torch.nn.Module, repeats: int) -> list[str]:
-    """The first frame's SGBM and ``lsn.fuse(model=net)`` again, after
-    :func:`lsn.keep_freed_memory` (the ``lsn`` command's setting; it stays for the rest of
-    the process, so these rows come last): table rows, or a note where it cannot be set."""
+def kept_memory_rows(frame: tuple, top: int, net: torch.nn.Module, repeats: int) -> list[str]:
+    """The first frame's SGBM (``top``: its largest disparity, as the main table's) and
+    ``lsn.fuse(model=net)`` again, after :func:`lsn.keep_freed_memory` (the ``lsn`` command's
+    setting; it stays for the rest of the process, so these rows come last): table rows, or
+    a note where it cannot be set."""
     import cv2
 
-    label, _, left, right, lidar, top = frame
+    label, _, left, right, lidar, _ = frame
     if not lsn.keep_freed_memory():
         return ["", "(lsn.keep_freed_memory() could not be set here (not glibc, or the "
                 "user's MALLOC_* settings): no rows with freed memory kept)"]
-    top = lsn.fuse(left, right, lidar, model=net, progress=False,
-                   return_details=True).range.max_disparity - 1 if top is None else top
     sgbm = opencv_sgbm(top)
     grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in (left, right)]
     reference = median_seconds(lambda: sgbm.compute(*grey), repeats)
@@ -192,10 +191,12 @@ def main(argv: list[str] | None = None) -> str:
              "| --- | --- | --- | --- | --- |"]
     profiles: dict[str, dict[str, float]] = {}
     stage_lines: list[str] = []
+    tops: list[int] = []  # each frame's SGBM range
     for label, what, left, right, lidar, top in chosen:
         chosen_range = lsn.fuse(left, right, lidar, model=net, progress=False,
                                 return_details=True).range
         top = chosen_range.max_disparity - 1 if top is None else top  # D disparities: 0 to D-1
+        tops.append(top)
         sgbm = opencv_sgbm(top)
         grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in (left, right)]
         reference = median_seconds(lambda: sgbm.compute(*grey), args.repeats)
@@ -217,7 +218,7 @@ def main(argv: list[str] | None = None) -> str:
                         "lsn.fuse as a user calls it, and with return_details=True, model=net "
                         "(lsn infer's call):", "",
                         *_stage_table({"as called": called, "details": details})]
-    lines += kept_memory_rows(chosen[0], net, args.repeats)
+    lines += kept_memory_rows(chosen[0], tops[0], net, args.repeats)
     text = "\n".join(lines + stage_lines + [f"\n({note})" for note in notes])
     print(text)
     if args.plot:

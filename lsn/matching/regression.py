@@ -155,22 +155,19 @@ def _in_rows(z: Tensor, rows: list[Row], values: Tensor,
     (:func:`lsn.workers.single_threaded_workers`: a row's few small operations would wait for
     torch's threads at each end, on a loaded machine for a time slice each)."""
     bands = range(0, len(rows), band)
+    workers = z.device.type == "cpu" and not _traced() and not torch.compiler.is_compiling()
+    reuse = workers and band == 1 and not torch.is_grad_enabled()
+    buffers = threading.local()  # with ``reuse``: each worker's two (B, 1, W, D) buffers
 
     def piece(k: int) -> Tensor:
-        return statistic(_rows_softmax(z, rows[bands[k]:bands[k] + band]), values)
+        if reuse and not hasattr(buffers, "pair"):
+            shape = (z.shape[0], 1, *z.shape[2:])
+            buffers.pair = z.new_empty(shape), z.new_empty(shape)
+        return statistic(_rows_softmax(z, rows[bands[k]:bands[k] + band],
+                                       buffers.pair if reuse else None), values)
 
-    if z.device.type == "cpu" and not _traced() and not torch.compiler.is_compiling():
-        if band > 1 or torch.is_grad_enabled():
-            return torch.cat(single_threaded_workers(piece, len(bands)), dim=1)
-        buffers = threading.local()  # each worker's two (B, 1, W, D) buffers, reused
-
-        def row(k: int) -> Tensor:
-            if not hasattr(buffers, "pair"):
-                shape = (z.shape[0], 1, *z.shape[2:])
-                buffers.pair = z.new_empty(shape), z.new_empty(shape)
-            return statistic(_rows_softmax(z, rows[k:k + 1], buffers.pair), values)
-
-        return torch.cat(single_threaded_workers(row, len(rows)), dim=1)
+    if workers:
+        return torch.cat(single_threaded_workers(piece, len(bands)), dim=1)
     return torch.cat([piece(k) for k in range(len(bands))], dim=1)
 
 
