@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> str:
     for kind, group, held in folds(maps):
         if kind != "drive":
             continue
-        model = MergeModel(train(*samples([m for m in maps if not held(m)], args.pixels)))
+        model = MergeModel([train(*samples([m for m in maps if not held(m)], args.pixels))])
         for m in (m for m in maps if held(m)):
             learned[m.name] = choose(m.network, m.classical, m.fill,
                                      model.probabilities(m.features)).disparity

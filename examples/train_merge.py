@@ -32,7 +32,8 @@ from lsn.data.noise import ERROR_MODELS
 from lsn.data.validation import validation_scenes
 from lsn.merging.calibration import apply
 from lsn.merging.fit import (calibration, leave_one_group_out, maps_stamp, margin_key,
-                             samples, train, version_maps)
+                             train_members, version_maps)
+from lsn.merging.merge_model import ensemble_state
 from lsn.metrics import expected_calibration_error
 
 KEYS = ("rule", "learned", "network", "oracle", "oracle3")
@@ -127,16 +128,20 @@ def main(argv: list[str] | None = None) -> dict:
                         "it is this sure: every pair (up, down) of these values, the network "
                         "taken where the rule did not above 1/2 + up, the other candidate "
                         "where the rule took the network below 1/2 - down")
+    parser.add_argument("--members", type=int, default=1,
+                        help="an ensemble of this many nets, each from its own seed (samples "
+                        "and initial weights), their probabilities averaged")
     parser.add_argument("--out", default=None, help="write the final merge here (safetensors)")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     maps = tune_maps(args)
-    settings = {"hidden": args.hidden, "steps": args.steps, "pixels_per_version": args.pixels}
+    settings = {"hidden": args.hidden, "steps": args.steps, "pixels_per_version": args.pixels,
+                "members": args.members}
     started = time.perf_counter()
     grid = margin_grid(args.margins)
     held_out = leave_one_group_out(maps, args.pixels, hidden=args.hidden, steps=args.steps,
-                                   margins=grid)
+                                   margins=grid, members=args.members)
     keys = KEYS + tuple(margin_key(m) for m in grid)
     lines, figures = group_lines(held_out.rows, keys)
     print("\n".join(lines))
@@ -180,9 +185,10 @@ def main(argv: list[str] | None = None) -> dict:
 
         from lsn.files import atomic_write_bytes
 
-        net = train(*samples(maps, args.pixels), hidden=args.hidden, steps=args.steps)
+        nets = train_members(maps, args.pixels, args.members, hidden=args.hidden,
+                             steps=args.steps)
         path = Path(args.out)
-        save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(path))
+        save_file(ensemble_state(nets), str(path))
         atomic_write_bytes(path.with_suffix(".json"), (json.dumps(out, indent=1) + "\n").encode())
         print(f"wrote {path} and {path.with_suffix('.json')}")
     return out

@@ -242,6 +242,18 @@ def train(x: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor, *, hidden: 
     return net.eval()
 
 
+def train_members(maps: Sequence[SceneMaps], pixels: int = 20000, members: int = 1,
+                  **train_options: Any) -> list[MergeNet]:
+    """``members`` :class:`MergeNet` of :func:`train`, member ``k`` on the samples
+    :func:`samples` draws with seed ``k`` and from the initial weights of seed ``k`` (member
+    0 is the single net of seed 0): an ensemble whose averaged probabilities
+    (:class:`~lsn.merging.merge_model.MergeModel`) vary less with the draw than one net's."""
+    if members < 1:
+        raise InputError(f"members: expected at least 1, got {members}")
+    return [train(*samples(maps, pixels, seed=k), seed=k, **train_options)
+            for k in range(members)]
+
+
 def bad3(pred: np.ndarray, gt: np.ndarray) -> float:
     """Share of the judged pixels (``gt > 0``) off by more than 3 px."""
     judged = gt > 0
@@ -330,13 +342,14 @@ def margin_key(margin: Margin | None) -> str:
 def leave_one_group_out(maps: Sequence[SceneMaps], pixels: int = 20000,
                         extra: Sequence[SceneMaps] = (), *, kinds: Sequence[str] = (
                             "drive", "scene", "error model"), margins: Sequence[Margin] = (),
-                        **train_options: Any) -> HeldOut:
+                        members: int = 1, **train_options: Any) -> HeldOut:
     """The learned merge trained without each fold of :func:`folds` (and on ``extra``:
     training frames, never judged; ``pixels`` samples of each version), judged on the fold,
     with the rule beside it (:class:`HeldOut`; the calibration pixels from the drive and
     scene folds, where each version is held out once); each of ``margins`` adds the learned
     choice overruling the rule only where it is that sure (:func:`margin_key`:
-    ``"learned@0.2"``, ``"learned@0.3/0.2"``)."""
+    ``"learned@0.2"``, ``"learned@0.3/0.2"``); ``members``: an ensemble of that many nets
+    (:func:`train_members`)."""
     rows: dict[str, dict[str, dict[str, float]]] = {}
     taken = {merge: {s: ([], []) for s in SOURCES} for merge in ("rule", "learned")}
     rng = np.random.default_rng(0)
@@ -344,7 +357,7 @@ def leave_one_group_out(maps: Sequence[SceneMaps], pixels: int = 20000,
         if kind not in kinds:
             continue
         kept = [m for m in maps if not held(m)] + list(extra)
-        model = MergeModel(train(*samples(kept, pixels), **train_options))
+        model = MergeModel(train_members(kept, pixels, members, **train_options))
         judged_rows = rows.setdefault(f"{kind}/{group}", {})
         for m in (m for m in maps if held(m)):
             p = model.probabilities(m.features)

@@ -18,6 +18,7 @@ import json
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -71,10 +72,11 @@ def taken(p: np.ndarray, source: np.ndarray) -> np.ndarray:
 
 @dataclass
 class MergeModel:
-    """A :class:`MergeNet` with its calibrations: merge ("rule", "learned") -> a
+    """An ensemble of :class:`MergeNet` (one or more, trained alike from other seeds; their
+    probabilities averaged) with its calibrations: merge ("rule", "learned") -> a
     :data:`~lsn.merging.calibration.Table` of the sources it took."""
 
-    net: MergeNet
+    nets: Sequence[MergeNet]
     calibration: dict[str, Table] = field(default_factory=dict)
     margin: Margin | None = None
     """Where given, the learned merge's choice overrules the rule only where it is that sure
@@ -86,25 +88,38 @@ class MergeModel:
     nothing. Where lsn.fuse's confidence holds is measured apart
     (:mod:`lsn.pipeline.confidence_domain`)."""
 
+    def __post_init__(self) -> None:
+        if not self.nets:
+            raise InputError("nets: expected at least one MergeNet, got none")
+
     def probabilities(self, features: np.ndarray) -> np.ndarray:
-        """(H, W, O) the raw probabilities of :data:`OUTPUTS` for (H, W, F) evidence (the
-        standardisation folded into the first layer, the activations in place: three matrix
-        products over :data:`PIXEL_BLOCK` pixels at a time, whose hidden activations stay in
-        the CPU's cache, the blocks on single-threaded workers,
-        :func:`lsn.workers.single_threaded_workers`; the same values as over all pixels at
-        once)."""
-        first, *rest = [m for m in self.net.layers if isinstance(m, nn.Linear)]
+        """(H, W, O) the raw probabilities of :data:`OUTPUTS` for (H, W, F) evidence, the mean
+        over :attr:`nets` (each net's standardisation folded into its first layer, the
+        activations in place: three matrix products over :data:`PIXEL_BLOCK` pixels at a time,
+        whose hidden activations stay in the CPU's cache, the blocks on single-threaded
+        workers, :func:`lsn.workers.single_threaded_workers`; the same values as over all
+        pixels at once)."""
         with torch.no_grad():
-            weight = first.weight / self.net.std
-            bias = first.bias - weight @ self.net.mean
+            layers = []
+            for net in self.nets:
+                first, *rest = [m for m in net.layers if isinstance(m, nn.Linear)]
+                weight = first.weight / net.std
+                layers.append(((first.bias - weight @ net.mean, weight.T),
+                               *((m.bias, m.weight.T) for m in rest)))
             x = torch.from_numpy(np.ascontiguousarray(features).reshape(-1, features.shape[-1]))
-            out = torch.empty(x.shape[0], rest[1].weight.shape[0])
+            out = torch.empty(x.shape[0], layers[0][-1][1].shape[1])
 
             def block(k: int) -> None:
                 part = slice(k * PIXEL_BLOCK, (k + 1) * PIXEL_BLOCK)
-                h = torch.addmm(bias, x[part], weight.T).relu_()
-                h = torch.addmm(rest[0].bias, h, rest[0].weight.T).relu_()
-                torch.addmm(rest[1].bias, h, rest[1].weight.T, out=out[part]).sigmoid_()
+                for i, (first, second, last) in enumerate(layers):
+                    h = torch.addmm(first[0], x[part], first[1]).relu_()
+                    h = torch.addmm(second[0], h, second[1]).relu_()
+                    if i == 0:
+                        torch.addmm(last[0], h, last[1], out=out[part]).sigmoid_()
+                    else:
+                        out[part] += torch.addmm(last[0], h, last[1]).sigmoid_()
+                if len(layers) > 1:
+                    out[part] /= len(layers)
 
             single_threaded_workers(block, -(-x.shape[0] // PIXEL_BLOCK))
             return out.numpy().reshape(*features.shape[:-1], out.shape[-1])
@@ -114,6 +129,16 @@ class MergeModel:
         within 3 px: its raw p of ``p`` (H, W, O) through ``merge``'s calibration."""
         return apply_table(taken(p[..., :len(SOURCES)], source),
                            source, self.calibration.get(merge, {}), SOURCES)
+
+
+def ensemble_state(nets: Sequence[MergeNet]) -> dict[str, torch.Tensor]:
+    """The tensors of a safetensors file of ``nets`` (one net: its own state's names, as
+    files before ensembles had; more: each name after the net's index, ``"1.layers.0.weight"``),
+    which :func:`load_merge_model` reads."""
+    if len(nets) == 1:
+        return {k: v.contiguous() for k, v in nets[0].state_dict().items()}
+    return {f"{i}.{k}": v.contiguous() for i, net in enumerate(nets)
+            for k, v in net.state_dict().items()}
 
 
 PIXEL_BLOCK = 16384
@@ -147,18 +172,31 @@ def load_merge_model(path: str | Path) -> MergeModel:
     meta_path = path.with_suffix(".json")
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     state = load_file(str(path))
-    last = state.get("layers.4.weight")
-    outputs = len(OUTPUTS) if last is None else int(last.shape[0])
+    members: dict[str, dict[str, torch.Tensor]] = {}
+    for name, value in state.items():
+        index, dot, rest = name.partition(".")
+        if index.isdigit():
+            members.setdefault(index, {})[rest] = value
+        else:
+            members.setdefault("", {})[name] = value
+    nets = []
     try:
-        with torch.device("cpu"):  # whatever default device the caller set (meta, cuda)
-            net = MergeNet(hidden=meta.get("settings", {}).get("hidden", 32), outputs=outputs)
-        net.load_state_dict(state)
+        if "" in members and len(members) > 1:
+            raise ValueError("both one net's tensors and numbered members'")
+        for key in sorted(members, key=lambda k: int(k or 0)):
+            last = members[key].get("layers.4.weight")
+            outputs = len(OUTPUTS) if last is None else int(last.shape[0])
+            with torch.device("cpu"):  # whatever default device the caller set (meta, cuda)
+                net = MergeNet(hidden=meta.get("settings", {}).get("hidden", 32),
+                               outputs=outputs)
+            net.load_state_dict(members[key])
+            nets.append(net.eval())
     except Exception as error:
         raise InputError(f"weights: {str(path)!r} is not a learned merge of "
                          f"{len(FEATURES)} features and {len(SOURCES)} or {len(OUTPUTS)} "
                          f"outputs ({error})") from None
     margin = meta.get("settings", {}).get("margin")
-    return MergeModel(net.eval(), meta.get("calibration", {}),
+    return MergeModel(nets, meta.get("calibration", {}),
                       None if margin is None else margins(margin), meta.get("fitted for", {}))
 
 

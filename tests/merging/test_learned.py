@@ -281,7 +281,7 @@ def test_the_merge_model_loads_on_the_cpu_under_any_default_device():
 
     with torch.device("meta"):
         model = load_merge_model(WEIGHTS)
-    weight = next(model.net.parameters())
+    weight = next(model.nets[0].parameters())
     assert weight.device.type == "cpu" and torch.isfinite(weight).all()
 
 
@@ -296,7 +296,7 @@ def test_the_probabilities_in_blocks_of_pixels_are_the_network_over_all_of_them(
     features = np.random.default_rng(3).normal(size=(13, 23, len(FEATURES))).astype(np.float32)
     got = model.probabilities(features)
     with torch.no_grad():
-        want = torch.sigmoid(model.net(torch.from_numpy(features.reshape(-1, len(FEATURES)))))
+        want = torch.sigmoid(model.nets[0](torch.from_numpy(features.reshape(-1, len(FEATURES)))))
     assert got.shape == (13, 23, want.shape[-1])
     np.testing.assert_allclose(got.reshape(-1, want.shape[-1]), want.numpy(), atol=1e-5)
     monkeypatch.setattr(merge_model, "PIXEL_BLOCK", 13 * 23)
@@ -328,3 +328,54 @@ def test_the_maps_hold_the_rules_merge_whatever_the_default(tmp_path):
                             network_confidence=m.network_confidence)
     np.testing.assert_array_equal(m.source, rule.source)
     np.testing.assert_array_equal(m.rule, rule.disparity)
+
+
+def test_an_ensembles_probabilities_are_the_mean_of_its_nets_and_its_file_round_trips(
+        tmp_path, monkeypatch):
+    """MergeModel over three nets: per pixel the mean of each net's sigmoid (in blocks and a
+    ragged last one); ensemble_state writes numbered members that load_merge_model reads back
+    to the same probabilities; a single net keeps the names files had before ensembles."""
+    from lsn.merging import merge_model
+    from lsn.merging.merge_model import MergeModel, ensemble_state, load_merge_model
+
+    monkeypatch.setattr(merge_model, "PIXEL_BLOCK", 50)
+    nets = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        net = MergeNet(hidden=8)
+        net.mean.normal_()
+        net.std.uniform_(0.5, 2.0)
+        nets.append(net.eval())
+    features = np.random.default_rng(1).normal(size=(7, 31, len(FEATURES))).astype(np.float32)
+    flat = torch.from_numpy(features.reshape(-1, len(FEATURES)))
+    with torch.no_grad():
+        want = torch.stack([torch.sigmoid(n(flat)) for n in nets]).mean(0).numpy()
+    got = MergeModel(nets).probabilities(features)
+    np.testing.assert_allclose(got.reshape(want.shape), want, atol=1e-6)
+    assert sorted(ensemble_state(nets[:1])) == sorted(nets[0].state_dict())
+    path = tmp_path / "merge.safetensors"
+    save_file(ensemble_state(nets), str(path))
+    (tmp_path / "merge.json").write_text('{"settings": {"hidden": 8, "margin": [0.3, 0.2]}}')
+    loaded = load_merge_model(path)
+    assert len(loaded.nets) == 3 and loaded.margin == (0.3, 0.2)
+    np.testing.assert_array_equal(loaded.probabilities(features), got)
+    save_file({**ensemble_state(nets[:1]), **ensemble_state(nets[1:])}, str(path))
+    with pytest.raises(lsn.InputError, match="one net's tensors and numbered members'"):
+        load_merge_model(path)
+    with pytest.raises(lsn.InputError, match="nets: expected at least one MergeNet"):
+        MergeModel([])
+
+
+def test_train_members_draws_each_member_from_its_own_seed():
+    """Member 0 is the single net of seed 0 (the same weights as train on samples of seed
+    0); member 1 differs; members < 1 is refused by name."""
+    from lsn.merging.fit import samples, train_members
+
+    maps = [tiny_maps(f"s{seed}@64", seed=seed, shape=(16, 20)) for seed in range(2)]
+    one = train(*samples(maps, 200), steps=5, hidden=8)
+    members = train_members(maps, 200, 2, steps=5, hidden=8)
+    for a, b in zip(one.state_dict().values(), members[0].state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert not torch.equal(members[0].layers[0].weight, members[1].layers[0].weight)
+    with pytest.raises(lsn.InputError, match="members: expected at least 1, got 0"):
+        train_members(maps, 200, 0)
