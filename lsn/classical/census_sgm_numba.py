@@ -224,28 +224,35 @@ def _down_and_up(left: np.ndarray, right: np.ndarray, step: int, unit: int, inde
 
 
 @njit(cache=True)
-def _pick(costs: np.ndarray, confident: bool) -> tuple[np.float32, np.float32]:
-    """One pixel's winner of (D,) int16 aggregated costs (>= 0; INT16_MAX: not matchable),
-    as :func:`lsn.classical.census_sgm.winner` computes it in float32: the disparity, px
-    (the first minimum, a parabola's offset within +-0.5 px; NaN at either end of the range
-    or where nothing was matchable) and, when ``confident``, the confidence ``1 - S_1 /
-    S_2`` in [0, 1] (else 0)."""
-    n = costs.shape[0]
-    key = costs[0] * _KEY  # the least of cost * 2^32 + disparity: the first minimum, in one
-    for d in range(1, n):  # loop of vector instructions
-        key = min(key, costs[d] * _KEY + d)
-    best, index = key >> 32, key & (_KEY - 1)
-    low = np.float32(costs[max(index - 1, 0)])
-    high = np.float32(costs[min(index + 1, n - 1)])
+def _subpixel(best: int, index: int, low: np.float32, high: np.float32, n: int) -> np.float32:
+    """The disparity, px, of a winner ``index`` of ``n`` whose cost is ``best`` and whose
+    neighbours' are ``low`` and ``high`` (clamped at the ends): a parabola's offset within
+    +-0.5 px; NaN at either end of the range or where nothing was matchable (``best`` =
+    INT16_MAX)."""
     centre = np.float32(best)
     curve = low - np.float32(2) * centre + high
     offset = np.float32(0)
     if 0 < index < n - 1 and curve > 0:
         offset = min(max((low - high) / (np.float32(2) * curve), np.float32(-0.5)),
                      np.float32(0.5))
-    disparity = np.float32(index) + offset
     if index == 0 or index == n - 1 or best == INT16_MAX:
-        disparity = np.float32(np.nan)
+        return np.float32(np.nan)
+    return np.float32(index) + offset
+
+
+@njit(cache=True)
+def _pick(costs: np.ndarray, confident: bool) -> tuple[np.float32, np.float32]:
+    """One pixel's winner of (D,) int16 aggregated costs (>= 0; INT16_MAX: not matchable),
+    as :func:`lsn.classical.census_sgm.winner` computes it in float32: the disparity, px
+    (the first minimum, :func:`_subpixel`) and, when ``confident``, the confidence ``1 - S_1
+    / S_2`` in [0, 1] (else 0)."""
+    n = costs.shape[0]
+    key = costs[0] * _KEY  # the least of cost * 2^32 + disparity: the first minimum, in one
+    for d in range(1, n):  # loop of vector instructions
+        key = min(key, costs[d] * _KEY + d)
+    best, index = key >> 32, key & (_KEY - 1)
+    disparity = _subpixel(best, index, np.float32(costs[max(index - 1, 0)]),
+                          np.float32(costs[min(index + 1, n - 1)]), n)
     if not confident:
         return disparity, np.float32(0)
     # S_2: the best cost more than 1 px from the winner, in one loop on int16 lanes (D < 2^15)
@@ -255,9 +262,18 @@ def _pick(costs: np.ndarray, confident: bool) -> tuple[np.float32, np.float32]:
         second = min(second, _I16(INT16_MAX) if near else costs[d])
     confidence = np.float32(0)
     if second > 0:
-        confidence = min(max(np.float32(1) - centre / np.float32(max(second, 1)),
+        confidence = min(max(np.float32(1) - np.float32(best) / np.float32(max(second, 1)),
                              np.float32(0)), np.float32(1))
     return disparity, confidence
+
+
+@njit(cache=True)
+def _right_cost(total: np.ndarray, y: int, x: int, d: int) -> np.float32:
+    """The right view's aggregated cost at (y, x) for disparity ``d`` (clamped to the range):
+    ``S(y, x + d, d)``, INT16_MAX past the image."""
+    w, n = total.shape[1], total.shape[2]
+    d = min(max(d, 0), n - 1)
+    return np.float32(total[y, x + d, d] if x + d < w else INT16_MAX)
 
 
 @_Kernel
@@ -269,13 +285,22 @@ def _rows(left: np.ndarray, right: np.ndarray, step: int, unit: int, index: np.n
     ``threads``-th row on a thread, and write the winners of ``S`` where it is complete, on
     the way back from right to left: column x's (the left view's, to ``disparity[0]``,
     ``confidence[0]``, (2, H, W) float32), and the right view's at x (``S(x + d, d)``,
-    INT16_MAX past the image; to ``[1]``, its confidence only when ``both``, else 0)."""
+    INT16_MAX past the image; to ``[1]``, its confidence only when ``both``, else 0).
+
+    The right view's winner without its confidence (``both`` False, the left view's call)
+    needs no gather of ``S(x + d, d)``: each complete column x offers its ``S(x, d)`` to the
+    right view's pixels ``x - d`` (a contiguous run of their first-minimum keys), and the
+    right view's pixel x is complete with column x."""
     h, w, n = total.shape
     for chunk in prange(threads):  # a thread's rows, with its buffers
         lines = np.empty((2, n), np.int16)
         view = np.empty(n, np.int16)
+        keys = np.empty(w, np.int64)  # the right view's first-minimum keys (not both)
         costs = np.empty((w, n), np.int16)  # the row's C, made left to right, read back
         for y in range(chunk, h, threads):
+            if not both:  # INT16_MAX past the image, first at d = w - x
+                for x in range(w):
+                    keys[x] = INT16_MAX * _KEY + (w - x) if w - x < n else 2 ** 62
             for r in range(2):  # left to right, then right to left
                 lines[0] = 0  # before the border: L_r = C
                 least = 0
@@ -289,10 +314,19 @@ def _rows(left: np.ndarray, right: np.ndarray, step: int, unit: int, index: np.n
                         total[y, x, d] += out[d]
                     if r == 1:
                         disparity[0, y, x], confidence[0, y, x] = _pick(total[y, x], True)
-                        for d in range(min(n, w - x)):
-                            view[d] = total[y, x + d, d]
-                        view[w - x:] = INT16_MAX
-                        disparity[1, y, x], confidence[1, y, x] = _pick(view, both)
+                        if both:
+                            for d in range(min(n, w - x)):
+                                view[d] = total[y, x + d, d]
+                            view[w - x:] = INT16_MAX
+                            disparity[1, y, x], confidence[1, y, x] = _pick(view, True)
+                            continue
+                        column = total[y, x]
+                        for d in range(min(n, x + 1)):
+                            keys[x - d] = min(keys[x - d], column[d] * _KEY + d)
+                        best, at = keys[x] >> 32, keys[x] & (_KEY - 1)
+                        disparity[1, y, x] = _subpixel(best, at, _right_cost(total, y, x, at - 1),
+                                                       _right_cost(total, y, x, at + 1), n)
+                        confidence[1, y, x] = 0
 
 
 def match(left: np.ndarray, right: np.ndarray, count: int, unit: int,
