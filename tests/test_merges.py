@@ -50,12 +50,13 @@ def test_the_rule_is_registered_and_the_learned_merge_is_fuses_default(pair):
         np.testing.assert_array_equal(lsn.fuse(left, right, lidar, merge=merge, **KW),
                                       result.disparity)
     # the default: the shipped learned merge, which keeps the rule's choice but where its
-    # model is sure (the network above 1/2 + 0.45, the other candidate below 1/2 - 0.4)
+    # model (an ensemble of three nets) is sure (the network above 1/2 + 0.3, the other
+    # candidate below 1/2 - 0.3)
     default = lsn.fuse(left, right, lidar, **KW)
     np.testing.assert_array_equal(default, lsn.fuse(left, right, lidar, merge="learned", **KW))
     from lsn.merging.merge_model import shipped
 
-    assert shipped().margin == (0.45, 0.4)
+    assert shipped().margin == (0.3, 0.3) and len(shipped().nets) == 3
     # without a Lidar (what it was not fitted for) the learned merge answers with the rule
     np.testing.assert_array_equal(lsn.fuse(left, right, None, **KW),
                                   lsn.fuse(left, right, None, merge="confidence", **KW))

@@ -174,7 +174,7 @@ def load_merge_model(path: str | Path) -> MergeModel:
     state = load_file(str(path))
     members: dict[str, dict[str, torch.Tensor]] = {}
     for name, value in state.items():
-        index, dot, rest = name.partition(".")
+        index, _, rest = name.partition(".")
         if index.isdigit():
             members.setdefault(index, {})[rest] = value
         else:

@@ -287,8 +287,8 @@ def test_the_merge_model_loads_on_the_cpu_under_any_default_device():
 
 def test_the_probabilities_in_blocks_of_pixels_are_the_network_over_all_of_them(monkeypatch):
     """MergeModel.probabilities (blocks of PIXEL_BLOCK pixels, the standardisation folded into
-    the first layer) against the MergeNet itself on every pixel at once: a frame of three
-    blocks and a ragged last one."""
+    the first layer) against the shipped ensemble's MergeNets themselves on every pixel at
+    once, their probabilities averaged: a frame of three blocks and a ragged last one."""
     from lsn.merging import merge_model
 
     monkeypatch.setattr(merge_model, "PIXEL_BLOCK", 100)
@@ -296,7 +296,8 @@ def test_the_probabilities_in_blocks_of_pixels_are_the_network_over_all_of_them(
     features = np.random.default_rng(3).normal(size=(13, 23, len(FEATURES))).astype(np.float32)
     got = model.probabilities(features)
     with torch.no_grad():
-        want = torch.sigmoid(model.nets[0](torch.from_numpy(features.reshape(-1, len(FEATURES)))))
+        flat = torch.from_numpy(features.reshape(-1, len(FEATURES)))
+        want = torch.stack([torch.sigmoid(net(flat)) for net in model.nets]).mean(0)
     assert got.shape == (13, 23, want.shape[-1])
     np.testing.assert_allclose(got.reshape(-1, want.shape[-1]), want.numpy(), atol=1e-5)
     monkeypatch.setattr(merge_model, "PIXEL_BLOCK", 13 * 23)
