@@ -181,14 +181,14 @@ def main(argv: list[str] | None = None) -> dict:
                     "error models": args.error_models,
                     "versions": [m.name for m in maps]}}
     if args.out:
-        from safetensors.torch import save_file
+        from safetensors.torch import save
 
         from lsn.files import atomic_write_bytes
 
         nets = train_members(maps, args.pixels, args.members, hidden=args.hidden,
                              steps=args.steps)
         path = Path(args.out)
-        save_file(ensemble_state(nets), str(path))
+        atomic_write_bytes(path, save(ensemble_state(nets)))
         atomic_write_bytes(path.with_suffix(".json"), (json.dumps(out, indent=1) + "\n").encode())
         print(f"wrote {path} and {path.with_suffix('.json')}")
     return out

@@ -7,7 +7,8 @@ a pixel takes, the matching cost). :mod:`lsn.merging.evidence` gathers, per pixe
 estimates already produce (the two disparities and their gap, the network's confidence, the
 matcher's confidence and validity, each one's photometric matching cost, the image gradient,
 the local roughness of both maps, the Lidar near the pixel, the scan's first row);
-:mod:`lsn.merging.merge_model` is a small per-pixel network that turns that into the
+:mod:`lsn.merging.merge_model` is a small per-pixel network (the shipped one an ensemble of
+three) that turns that into the
 probability that each estimate is within 3 px and into the choice between them, the learned
 merge chooses by it (overruling the rule only where it is sure), and the same network gives
 the rule's choice its probability. The merges sit below the

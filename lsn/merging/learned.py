@@ -4,9 +4,10 @@ model of :mod:`lsn.merging.merge_model`.
 Each pixel takes the network's disparity or the other candidate (the classical disparity
 where the matcher's left-right check kept it, its background fill where not) by the model's
 choice. It was fitted on calls with a Lidar only (``lsn/weights/merge-learned.json``, "fitted
-for"): without one (``fill_holes``, lsn.fuse's stereo-only path) it answers with the rule. With a ``margin`` (the
-shipped merge's, chosen leave-one-group-out on the tune split: ``docs/accuracy.md``; one
-towards the network and one towards the other candidate) the choice overrules the rule
+for"): without one (``fill_holes``, lsn.fuse's stereo-only path) it answers with the rule.
+With a ``margin`` (the shipped merge's, chosen leave-one-group-out on the tune split:
+``docs/accuracy.md``; one towards the network and one towards the other candidate) the
+choice overrules the rule
 (:mod:`lsn.merging.confidence_merge`) only where it is that sure; elsewhere the rule's choice
 stands. Its confidence is the calibrated probability that what it
 took is within 3 px: where the model overruled the rule, through the learned choice's curves;

@@ -5,7 +5,9 @@ standardised, through two hidden layers of ``hidden`` units, to the logits of
 :data:`OUTPUTS`: "the network is within 3 px", "the classical matcher is", "the matcher's
 background fill is", and the choice itself, "the network is where the other candidate is
 not") reads the evidence of :func:`lsn.merging.evidence.evidence`. :func:`choose` merges by
-it; :class:`MergeModel` holds it with the isotonic calibrations of what each merge took
+it; :class:`MergeModel` holds one or an ensemble of them (the shipped one three, trained from
+their own seeds, their probabilities averaged) with the isotonic calibrations of what each
+merge took
 (:mod:`lsn.merging.calibration`), so that the same network scores the learned merge's choice
 (:mod:`lsn.merging.learned`) and the rule's (:mod:`lsn.merging.confidence_merge`). Trained by
 :mod:`lsn.merging.fit`; the shipped one (:data:`WEIGHTS`) with the JSON beside it saying what
