@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Callable
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
@@ -29,8 +30,43 @@ class Conv3d(nn.Conv3d):
         return self.conv(x, self.weight, self.bias)
 
     def conv(self, x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
-        return F.conv3d(x, weight.permute(0, 1, 3, 4, 2), bias, _hwd(self.stride),
-                        _hwd(self.padding), _hwd(self.dilation), self.groups)
+        weight = weight.permute(0, 1, 3, 4, 2)
+        if self._by_rows(x, weight):
+            return _one_channel_by_rows(x, weight, bias)
+        return F.conv3d(x, weight, bias, _hwd(self.stride), _hwd(self.padding),
+                        _hwd(self.dilation), self.groups)
+
+    def _by_rows(self, x: Tensor, weight: Tensor) -> bool:
+        """Whether :func:`_one_channel_by_rows` computes this call: a 3x3x3 "same"
+        convolution into one channel (the classifiers' last layer) on a channels-last CPU
+        volume, without gradients (oneDNN runs such a 3D convolution at a sixth of its
+        usual rate; its values are the same up to the order of the sums)."""
+        return (x.device.type == "cpu" and not torch.is_grad_enabled() and x.dim() == 5
+                and weight.shape[0] == 1 and tuple(weight.shape[2:]) == (3, 3, 3)
+                and self.stride == (1, 1, 1) and self.padding == (1, 1, 1)
+                and self.dilation == (1, 1, 1) and self.groups == 1
+                and x.is_contiguous(memory_format=torch.channels_last_3d))
+
+
+def _one_channel_by_rows(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
+    """A 3x3x3 convolution ("same" padding) of ``x`` (B, C, h, w, D), channels-last, into one
+    channel: (B, 1, h, w, D).
+
+    Each row ``y`` of the volume is a channels-last image (C, w, D) without a copy, so one 2D
+    convolution over (w, D) gives, for every row, its three 3x3 kernel slices' sums (one
+    output channel per row offset); the output row ``y`` adds those of rows ``y - 1``,
+    ``y`` and ``y + 1``. ``weight`` is (1, C, 3, 3, 3) in the volume's axis order (h, w, D).
+    """
+    batch, _, height, width, planes = x.shape
+    rows = x.permute(0, 2, 1, 3, 4).reshape(batch * height, x.shape[1], width, planes)
+    slices = F.conv2d(rows, weight[0].transpose(0, 1), padding=1)  # (B h, 3, w, D)
+    slices = slices.view(batch, height, 3, width, planes)
+    out = slices[:, :, 1].clone()
+    out[:, 1:] += slices[:, :-1, 0]
+    out[:, :-1] += slices[:, 1:, 2]
+    if bias is not None:
+        out += bias[0]
+    return out.unsqueeze(1)
 
 
 class ConvTranspose3d(nn.ConvTranspose3d):

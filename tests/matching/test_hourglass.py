@@ -166,6 +166,29 @@ def test_conv3d_layers_equal_pytorch_on_psmnet_layout():
     torch.testing.assert_close(as_dhw(out), ref_t(as_dhw(x)), rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.parametrize("bias", [False, True])
+@pytest.mark.parametrize("batch, h", [(1, 1), (1, 5), (2, 4)])
+def test_one_channel_conv3d_by_rows_equals_pytorch(bias, batch, h):
+    """The classifiers' last layer (3x3x3 into one channel) on a channels-last volume without
+    gradients is computed row by row with 2D convolutions: the same values as
+    :func:`F.conv3d` (float64), at every edge row (h = 1 has neither neighbour)."""
+    torch.manual_seed(h)
+    conv = Conv3d(3, 1, 3, 1, 1, bias=bias).double()
+    x = torch.randn(batch, 3, h, 6, 5, dtype=torch.float64)
+    x = x.contiguous(memory_format=torch.channels_last_3d)
+    expected = F.conv3d(x, conv.weight.permute(0, 1, 3, 4, 2), conv.bias, padding=1)
+    with torch.no_grad():
+        assert conv._by_rows(x, conv.weight.permute(0, 1, 3, 4, 2))
+        got = conv(x)
+    assert got.shape == (batch, 1, h, 6, 5)
+    torch.testing.assert_close(got, expected, rtol=1e-12, atol=1e-12)
+    # with gradients, or on a volume that is not channels-last, PyTorch's 3D convolution
+    assert not conv._by_rows(x, conv.weight.permute(0, 1, 3, 4, 2))
+    with torch.no_grad():
+        assert not conv._by_rows(x.contiguous(), conv.weight.permute(0, 1, 3, 4, 2))
+        assert not Conv3d(3, 2, 3, 1, 1).double()._by_rows(x, torch.zeros(2, 3, 3, 3, 3))
+
+
 @pytest.mark.parametrize("transposed", [False, True])
 def test_convbn3d_folds_batch_norm_in_eval(transposed):
     torch.manual_seed(1)
