@@ -18,7 +18,6 @@ order of the axes (:mod:`lsn.matching.layers` permutes them).
 
 from __future__ import annotations
 
-from typing import Literal
 
 import torch
 import torch.nn.functional as F
@@ -172,16 +171,19 @@ def concat_volume_conv(reference: Tensor, other: Tensor, weight: Tensor, planes:
     out = maps.index_select(2, (x[:, None] * 6 + t + 3).flatten())
     u = (x[:, None] - d[None, :]).clamp(min=-3)                            # u < -2: zero
     out = out.add_(shifted.index_select(2, (u + 3).flatten())).view(b, h, w, planes, out_c)
-    # borders: the first and last planes and the column x = w - 1 (mirrored frame) exactly,
-    # each a 2D convolution of a three-plane (three-column) slab of the volume
+    # borders: the maps above read the volume as if it went on past its first and last
+    # planes (its zero padding along D is not in them): the taps that read the planes -1 and
+    # D are taken off again, a 2D convolution of each of those two virtual planes
+    for plane, virtual, tap in ((0, -1, 0), (planes - 1, planes, 2)):
+        beyond = F.conv2d(_virtual_plane(ref, oth, virtual), k_feat[..., tap],
+                          padding=(1, 0))
+        out[:, :, :, plane] -= _mirrored(beyond.permute(0, 2, 3, 1), view)
+    # and the column x = w - 1 (mirrored frame), where the other view leaves the image,
+    # exactly: a 2D convolution of a three-column slab of the volume
     dev = x.device
     step = torch.arange(-1, 2, device=dev)
-    for plane in (0, planes - 1):
-        exact = _slab_conv(_slab(ref, oth, torch.arange(w, device=dev), plane + step, planes),
-                           k_feat, across="d")
-        out[:, :, :, plane] = _mirrored(exact.permute(0, 2, 3, 1), view)
     exact = _slab_conv(_slab(ref, oth, w - 1 + step, torch.arange(-1, planes + 1, device=dev),
-                             planes), k_feat, across="x")
+                             planes), k_feat)
     out[:, :, 0 if view == "right" else w - 1] = exact.permute(0, 2, 3, 1)
     out = out.permute(0, 4, 1, 2, 3)
     if extra is not None:
@@ -203,17 +205,26 @@ def _slab(ref: Tensor, oth: Tensor, xs: Tensor, ds: Tensor, planes: int) -> Tens
                       oth[..., (col - plane).clamp(0, w - 1)] * mask_oth], 1)
 
 
-def _slab_conv(slab: Tensor, kernel: Tensor, across: Literal["x", "d"]) -> Tensor:
+def _virtual_plane(ref: Tensor, oth: Tensor, plane: int) -> Tensor:
+    """The left view's volume at ``plane`` as the maps of :func:`concat_volume_conv` read it
+    past the volume's planes (``plane`` -1 or D), over the columns -1 .. w (the 3D
+    convolution's padding columns included), (B, 2C, h, w + 2): ``F_ref(x) [x >= plane]``
+    (0 on the padding columns) and ``F_oth(x - plane)`` (0 outside the image; plane -1 reads
+    ``F_oth(0)`` at column -1)."""
+    w = ref.shape[-1]
+    if plane < 0:
+        return torch.cat([F.pad(ref, (1, 1)), F.pad(oth, (0, 2))], 1)
+    masked = F.pad(ref[..., plane:], (1 + min(plane, w), 1))
+    shifted = F.pad(oth[..., :max(w - plane, 0)], (1 + min(plane, w), 1))
+    return torch.cat([masked, shifted], 1)
+
+
+def _slab_conv(slab: Tensor, kernel: Tensor) -> Tensor:
     """The 3x3x3 convolution (kernel (C_out, C, 3, 3, 3) in (y, x, d) tap order) at the
-    middle of a slab three planes (``across="d"``: (B, C, h, w, 3) -> (B, C_out, h, w)) or
-    three columns thick (``"x"``: (B, C, h, 3, D + 2) -> (B, C_out, h, D)), as one 2D
-    convolution with the slab's three layers stacked as channels."""
+    middle of a slab three columns thick ((B, C, h, 3, D + 2) -> (B, C_out, h, D)), as one
+    2D convolution with the slab's three columns stacked as channels."""
     b, c, h = slab.shape[:3]
     o = kernel.shape[0]
-    if across == "d":
-        planes = slab.permute(0, 1, 4, 2, 3).reshape(b, 3 * c, h, slab.shape[3])
-        return F.conv2d(planes, kernel.permute(0, 1, 4, 2, 3).reshape(o, 3 * c, 3, 3),
-                        padding=(1, 1))
     columns = slab.permute(0, 1, 3, 2, 4).reshape(b, 3 * c, h, slab.shape[4])
     return F.conv2d(columns, kernel.permute(0, 1, 3, 2, 4).reshape(o, 3 * c, 3, 3),
                     padding=(1, 0))
