@@ -18,7 +18,6 @@ order of the axes (:mod:`lsn.matching.layers` permutes them).
 
 from __future__ import annotations
 
-
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn

@@ -25,7 +25,7 @@ from lsn.classical.base import ClassicalDisparity
 from lsn.errors import InputError
 from lsn.merging.base import Merged
 from lsn.merging.calibration import WITHIN, Table, isotonic
-from lsn.merging.evidence import FEATURES, evidence
+from lsn.merging.evidence import evidence
 from lsn.merging.merge_model import SOURCES, Margin, MergeModel, MergeNet, choose, margins
 from lsn.pipeline.confidence import CLASSICAL_WEIGHT, LIDAR_WEIGHT, blend
 from lsn.config.registries import MERGES
@@ -215,7 +215,7 @@ def samples(maps: Sequence[SceneMaps], pixels: int = 20000, seed: int = 0
         valid = m.classical.valid.ravel()[pick]
         right = rights(m).reshape(-1, len(SOURCES))[pick]
         other = np.where(valid, right[:, 1], right[:, 2])
-        xs.append(m.features.reshape(-1, len(FEATURES))[pick])
+        xs.append(m.features.reshape(-1, m.features.shape[-1])[pick])
         ys.append(np.concatenate([right, right[:, :1]], 1))
         ms.append(np.stack([np.ones_like(valid), valid, np.ones_like(valid),
                             right[:, 0] != other], 1))

@@ -96,3 +96,29 @@ def test_the_choice_cnn_crops_and_reads_the_evidence_as_an_image():
     net = module.train([(x, label, counts)] * 4, steps=2)
     bigger = np.zeros((1, 20) + shape, np.float32)
     assert net(torch.from_numpy(bigger)).shape == (1, 1) + shape  # fully convolutional
+
+
+def test_the_probes_context_channels_are_box_means_of_the_named_channels():
+    spec = importlib.util.spec_from_file_location("merge_probe", EXAMPLES / "merge_probe.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    from lsn.merging.evidence import FEATURES
+
+    rng = np.random.default_rng(2)
+    features = rng.random((7, 9, len(FEATURES))).astype(np.float32)
+    out = module.with_context(features, (3, 5))
+    assert out.shape == (7, 9, len(FEATURES) + 2 * len(module.CONTEXT))
+    np.testing.assert_array_equal(out[..., :len(FEATURES)], features)
+    # brute force: the window's mean with the border mirrored (d c b a | a b c d)
+    rows = np.r_[np.arange(5)[::-1], np.arange(7), np.arange(7)[::-1][:5]]
+    cols = np.r_[np.arange(5)[::-1], np.arange(9), np.arange(9)[::-1][:5]]
+    k = len(FEATURES)
+    for w, size in enumerate((3, 5)):
+        for c, name in enumerate(module.CONTEXT):
+            plane = features[..., FEATURES.index(name)][np.ix_(rows, cols)]
+            half = size // 2
+            for i in range(7):
+                for j in range(9):
+                    window = plane[i + 5 - half:i + 5 + half + 1, j + 5 - half:j + 5 + half + 1]
+                    assert abs(out[i, j, k + w * len(module.CONTEXT) + c] - window.mean()) < 1e-5
+    assert module.windows_of("15,41") == (15, 41) and module.windows_of("none") == ()
