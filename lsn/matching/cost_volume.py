@@ -110,10 +110,12 @@ def concat_volume_conv(reference: Tensor, other: Tensor, weight: Tensor, planes:
     2D convolutions of ``F_ref``, chosen by ``x - d`` (how many taps the mask cuts), and
     that of the other half is one 2D convolution of ``F_oth`` (its taps summed along the
     diagonals ``j - k``), read at column ``x - d``. Both are 2D work at 1/4 resolution plus
-    one gather. Where the zero padding of the volume's borders breaks this (the first and
-    last disparity planes, and the column where the other view leaves the image), the
-    values are recomputed by a true 3D convolution of thin slabs of the volume. The right
-    view is the left one mirrored (features and kernel flipped along x).
+    one gather. Where the zero padding of the volume's borders breaks this: at the first and
+    last disparity planes the taps that read past them (the planes -1 and D, which the 2D
+    convolutions see as if the volume went on) are taken off again, a 2D convolution of each
+    of those two virtual planes; the column where the other view leaves the image is
+    recomputed by a true 3D convolution of a thin slab of the volume. The right view is the
+    left one mirrored (features and kernel flipped along x).
 
     Args:
         reference, other: features (B, C, h, w), as for :func:`concat_volume`.
