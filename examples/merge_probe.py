@@ -7,7 +7,8 @@ today's evidence), one :class:`~lsn.merging.merge_model.MergeNet` is trained wit
 held-out group of ``--kinds`` (:func:`lsn.merging.fit.leave_one_group_out`, every other tune
 version in training) and judged on it; a line per setting gives the mean over the groups of
 the rule's, the choice's and its ceiling's (``oracle3``, the nearer of the network and the
-other candidate) D1 (KITTI's rule), and the choice's D1 per group. Reads the maps
+other candidate) D1 (KITTI's rule) for each kind of group (``train_merge.group_lines``), and
+the choice's D1 per group. Reads the maps
 ``examples/train_merge.py`` cached (``--cache``). Session 23's figures are in
 ``docs/accuracy.md`` ("how far the choice is from its ceiling").
 
@@ -82,18 +83,17 @@ def main(argv: list[str] | None = None) -> dict:
                 started = time.perf_counter()
                 held = fit.leave_one_group_out(maps, args.pixels, kinds=args.kinds,
                                                hidden=hidden, steps=steps)
-                groups = {group: {key: float(np.mean([v[key] for v in versions.values()]))
-                                  for key in ("rule d1", "learned d1", "oracle3 d1")}
-                          for group, versions in held.rows.items()}
-                mean = {key: float(np.mean([g[key] for g in groups.values()]))
-                        for key in ("rule d1", "learned d1", "oracle3 d1")}
+                _, figures = train_merge.group_lines(held.rows, ("rule", "learned", "oracle3"))
                 name = f"context {text}, {hidden} hidden, {steps} steps"
-                found[name] = {"groups": groups, "mean": mean}
-                print(f"{name}: " + ", ".join(f"{k} {v:.4f}" for k, v in mean.items())
-                      + "; the choice per group: "
-                      + ", ".join(f"{g.rsplit('/', 1)[-1]} {v['learned d1']:.4f}"
-                                  for g, v in groups.items())
-                      + f" ({time.perf_counter() - started:.0f} s)", flush=True)
+                found[name] = figures
+                for kind, entry in figures.items():
+                    print(f"{name}, {kind}: " + ", ".join(
+                        f"{k} {entry['mean'][k]:.4f}" for k in ("rule d1", "learned d1",
+                                                               "oracle3 d1"))
+                          + "; the choice per group: "
+                          + ", ".join(f"{g.rsplit('/', 1)[-1]} {v['learned d1']:.4f}"
+                                      for g, v in entry["groups"].items())
+                          + f" ({time.perf_counter() - started:.0f} s)", flush=True)
                 if args.json:
                     atomic_write_bytes(args.json, (json.dumps(found, indent=1) + "\n").encode())
     return found
