@@ -122,6 +122,13 @@ class SGBM:
         d_right = self._match(*_flipped(left, right), n)[:, ::-1] if self.spec.lr_check else None
         return self._result(d_left, d_right, "left")
 
+    def left_disparity(self, left: np.ndarray, right: np.ndarray, max_disparity: float
+                       ) -> np.ndarray:
+        """OpenCV's left-view disparity alone, (H, W) float32 px, NaN where it has none (its
+        own ``disp12_max_diff`` check and uniqueness): what :meth:`__call__` keeps without
+        ``lr_check``, with neither the second run nor the confidence."""
+        return self._match(*_inputs(left, right, max_disparity))
+
     def pair(self, left: np.ndarray, right: np.ndarray, max_disparity: float
              ) -> tuple[ClassicalDisparity, ClassicalDisparity]:
         """Both views' disparities (left, right), each checked against the other (with

@@ -44,7 +44,7 @@ from lsn.data.segments import superpixels
 from lsn.random_state import seeded
 from lsn.config.registries import CLASSICAL, MERGES
 from lsn.config.spec import resolve_spec
-from lsn.classical.sgbm import sgbm
+from lsn.classical.sgbm import SGBM
 
 if TYPE_CHECKING:
     from lsn.training.trainer import Trainer
@@ -172,13 +172,13 @@ this many px is dropped."""
 def checked_lidar(left: np.ndarray, right: np.ndarray, max_disparity: float, lidar: np.ndarray,
                   threshold: float = CHECK_THRESHOLD) -> np.ndarray:
     """``lidar`` (H, W) px without the points stereo alone contradicts: where OpenCV's SGBM
-    (:func:`lsn.classical.sgbm.sgbm` with OpenCV's own left-right check, one run, no Lidar) is
-    valid and more than ``threshold`` px away from the point. Points where it is not valid
-    stay. ``left``, ``right``: the pair, uint8 (H, W, 3) or (H, W); matched in grey (about
+    (:meth:`lsn.classical.sgbm.SGBM.left_disparity`: the left view with OpenCV's own
+    left-right check, one run, no Lidar) is valid and more than ``threshold`` px away from
+    the point. Points where it is not valid stay. ``left``, ``right``: the pair, uint8 (H, W, 3) or (H, W); matched in grey (about
     0.25 s on a KITTI frame, 0.6 s in colour, the same figures on the tune split)."""
     grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) if x.ndim == 3 else x for x in (left, right)]
-    found = sgbm(*grey, max_disparity, lr_check=False)
-    wrong = found.valid & (lidar > 0) & (np.abs(lidar - found.disparity) > threshold)
+    found = SGBM().left_disparity(*grey, max_disparity)  # NaN where not valid: never wrong
+    wrong = (lidar > 0) & (np.abs(lidar - found) > threshold)
     return np.where(wrong, 0.0, lidar).astype(lidar.dtype)
 
 
