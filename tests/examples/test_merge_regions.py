@@ -122,3 +122,42 @@ def test_the_probes_context_channels_are_box_means_of_the_named_channels():
                     window = plane[i + 5 - half:i + 5 + half + 1, j + 5 - half:j + 5 + half + 1]
                     assert abs(out[i, j, k + w * len(module.CONTEXT) + c] - window.mean()) < 1e-5
     assert module.windows_of("15,41") == (15, 41) and module.windows_of("none") == ()
+
+
+def test_the_probes_cross_channels_against_brute_force():
+    """merge_probe's cross-examination channels: 1 - S_min / S(d) with S linearly interpolated
+    between planes, and the network's probability within 3 px of a map, from the distribution
+    of the trilinear upsampled scores (the soft-argmin's), on tiny inputs."""
+    import torch
+    import torch.nn.functional as F
+    from types import SimpleNamespace
+
+    from lsn.matching.regression import disparity_regression, plane_disparities
+
+    spec = importlib.util.spec_from_file_location("merge_probe", EXAMPLES / "merge_probe.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rng = np.random.default_rng(3)
+    aggregate = rng.integers(1, 500, (3, 4, 8)).astype(np.int16)
+    disparity = rng.uniform(-1.0, 9.0, (3, 4)).astype(np.float32)
+    disparity[0, 0] = np.nan
+    ratio = module.sgm_ratio(aggregate, disparity)
+    for (y, x), d in np.ndenumerate(np.clip(np.nan_to_num(disparity), 0, 7)):
+        low = int(np.floor(d))
+        high = min(low + 1, 7)
+        at = aggregate[y, x, low] * (1 - (d - low)) + aggregate[y, x, high] * (d - low)
+        assert abs(ratio[y, x] - (1 - aggregate[y, x].min() / max(at, 1.0))) < 1e-5
+    assert ratio[0, 0] == np.float32(1 - aggregate[0, 0].min() / max(aggregate[0, 0, 0], 1))
+
+    cost = torch.from_numpy(rng.normal(0, 3, (1, 1, 2, 3, 4)).astype(np.float32))
+    scores = SimpleNamespace(cost=cost, size=(8, 12), max_disparity=16)
+    target = rng.uniform(0, 15, (7, 11)).astype(np.float32)  # cropped to 7 x 11
+    own = disparity_regression(cost, (8, 12), 16)[0, 0, :7, :11].numpy()
+    mass = module.mass_within(scores, [target, own], (7, 11))
+    p = torch.softmax(F.interpolate(cost.permute(0, 1, 4, 2, 3), (16, 8, 12), mode="trilinear",
+                                    align_corners=True), dim=2)[0, 0, :, :7, :11].numpy()
+    values = plane_disparities(4, 16).numpy()
+    for i, t in enumerate((target, own)):
+        near = np.abs(values[:, None, None] - t[None]) <= 3.0
+        np.testing.assert_allclose(mass[i], (p * near).sum(0), atol=1e-5)
+    assert module.indices_of("0,2") == [0, 2] and module.indices_of("none") == []
