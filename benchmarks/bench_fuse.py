@@ -50,7 +50,8 @@ import numpy as np
 import torch
 
 import lsn
-from bench_classical import kitti_frame, median_seconds, opencv_sgbm, peak_mb  # beside this
+from bench_classical import (alternating, kitti_frame, median_seconds, opencv_sgbm,
+                             peak_mb)  # beside this file
 from lsn.classical.base import match
 from lsn.pipeline.confidence import blend, network_confidence
 from lsn.merging.confidence_merge import ConfidenceMerge, rule_confidence
@@ -148,8 +149,10 @@ def _stage_table(runs: dict[str, dict[str, float]]) -> list[str]:
 def kept_memory_rows(frame: tuple, top: int, net: torch.nn.Module, repeats: int) -> list[str]:
     """The first frame's SGBM (``top``: its largest disparity, as the main table's) and
     ``lsn.fuse(model=net)`` again, after :func:`lsn.keep_freed_memory` (the ``lsn`` command's
-    setting; it stays for the rest of the process, so these rows come last): table rows, or
-    a note where it cannot be set."""
+    setting; it stays for the rest of the process, so these rows come last), each timed
+    alone and then the two called in turn (each pair's ratio: a host whose speed drifts
+    within the run moves both of a pair alike): table rows, or a note where it cannot be
+    set."""
     import cv2
 
     label, _, left, right, lidar, _ = frame
@@ -159,12 +162,21 @@ def kept_memory_rows(frame: tuple, top: int, net: torch.nn.Module, repeats: int)
     sgbm = opencv_sgbm(top)
     grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in (left, right)]
     reference = median_seconds(lambda: sgbm.compute(*grey), repeats)
-    seconds = median_seconds(lambda: lsn.fuse(left, right, lidar, model=net, progress=False),
-                             repeats)
+    def fused() -> np.ndarray:
+        return lsn.fuse(left, right, lidar, model=net, progress=False)
+
+    seconds = median_seconds(fused, repeats)
     kept = "freed memory kept (lsn.keep_freed_memory(), the lsn command's setting)"
+    pairs = alternating({"sgbm": lambda: sgbm.compute(*grey), "fuse": fused}, repeats)
+    ratios = np.array(pairs["fuse"]) / np.array(pairs["sgbm"])
+    low, high = np.quantile(ratios, [0.0, 1.0])
     return [f"| {label}, {kept} | OpenCV SGBM | {reference:.3f} | 1.0 | {peak_mb():.0f} |",
             f"| {label}, {kept} | lsn.fuse(model=net) | {seconds:.3f} | "
-            f"{seconds / reference:.1f} | {peak_mb():.0f} |"]
+            f"{seconds / reference:.1f} | {peak_mb():.0f} |",
+            f"| {label}, {kept}, the two called in turn {repeats} times (each pair's ratio: "
+            f"median [least, most]) | lsn.fuse(model=net); OpenCV SGBM | "
+            f"{np.median(pairs['fuse']):.3f}; {np.median(pairs['sgbm']):.3f} | "
+            f"{np.median(ratios):.1f} [{low:.1f}, {high:.1f}] | {peak_mb():.0f} |"]
 
 
 def main(argv: list[str] | None = None) -> str:

@@ -53,3 +53,28 @@ def test_a_network_built_inside_is_the_model_stage(pair):
     seconds = bench.stages(*pair, model=TINY, pretrained=False, progress=False)
     check(seconds, bench)
     assert seconds["model"] > 0
+
+
+def test_the_rows_with_freed_memory_kept_give_each_pairs_ratio(pair, monkeypatch):
+    """The last rows time SGBM and lsn.fuse alone, then in turn: the ratio cell is the median
+    of each pair's ratio with the least and the most (not the ratio of the medians)."""
+    bench = load_bench()
+    net = lsn.create_model(TINY).eval()
+    monkeypatch.setattr(lsn, "keep_freed_memory", lambda: True)  # a process-wide setting
+    called = []
+
+    def turns(calls, repeats):
+        called.append((sorted(calls), repeats))
+        for call in calls.values():
+            call()
+        return {"sgbm": [1.0, 2.0, 4.0], "fuse": [10.0, 10.0, 10.0]}  # ratios 10, 5, 2.5
+
+    monkeypatch.setattr(bench, "alternating", turns)
+    rows = bench.kept_memory_rows(("tiny", "a tiny pair", *pair, 16), 16, net, 2)
+    assert called == [(["fuse", "sgbm"], 2)] and len(rows) == 3
+    cells = [c.strip() for c in rows[2].split("|")[1:-1]]
+    assert "called in turn 2 times" in cells[0]
+    assert cells[2:4] == ["10.000; 2.000", "5.0 [2.5, 10.0]"]
+    monkeypatch.setattr(lsn, "keep_freed_memory", lambda: False)
+    assert "could not be set" in bench.kept_memory_rows(
+        ("tiny", "a tiny pair", *pair, 16), 16, net, 2)[1]
