@@ -100,7 +100,7 @@ class MergeModel:
         activations in place: three matrix products over :data:`PIXEL_BLOCK` pixels at a time,
         whose hidden activations stay in the CPU's cache, the blocks on single-threaded
         workers, :func:`lsn.workers.single_threaded_workers`; the same values as over all
-        pixels at once)."""
+        pixels at once, to float32 rounding)."""
         with torch.no_grad():
             layers = []
             for net in self.nets:

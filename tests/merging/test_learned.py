@@ -65,6 +65,28 @@ def test_evidence_against_brute_force():
         np.testing.assert_allclose(bright[..., i], features[..., i], rtol=1e-3, atol=1e-3)
 
 
+def test_evidence_on_two_workers_is_the_evidence_on_one():
+    """evidence() makes its two independent halves on torch's threads at once: the same
+    features and fill, bit for bit, as on one thread, with and without a Lidar and a cost."""
+    rng = np.random.default_rng(5)
+    left = rng.integers(0, 256, (40, 64, 3), dtype=np.uint8)
+    right = np.roll(left, -3, axis=1)
+    network = rng.uniform(0, 12, (40, 64)).astype(np.float32)
+    found = classical(rng.uniform(1, 12, (40, 64)), rng.random((40, 64)) > 0.3)
+    lidar = np.where(rng.random((40, 64)) > 0.95, rng.uniform(1, 12, (40, 64)), 0.0)
+    threads = torch.get_num_threads()
+    for extra in ({"lidar": lidar}, {"lidar": None, "network_cost": np.ones((40, 64))}):
+        try:
+            torch.set_num_threads(1)
+            one = evidence(network, found, left, right, np.full((40, 64), 0.5), **extra)
+            torch.set_num_threads(2)
+            two = evidence(network, found, left, right, np.full((40, 64), 0.5), **extra)
+        finally:
+            torch.set_num_threads(threads)
+        np.testing.assert_array_equal(one[0], two[0])
+        np.testing.assert_array_equal(one[1], two[1])
+
+
 def test_choose_by_the_choice():
     network = np.array([[1.0, 2.0, 3.0, 4.0]], np.float32)
     found = classical(np.array([[10.0, 20.0, 0.0, 0.0]]), [[1, 1, 0, 0]])
@@ -301,7 +323,9 @@ def test_the_probabilities_in_blocks_of_pixels_are_the_network_over_all_of_them(
     assert got.shape == (13, 23, want.shape[-1])
     np.testing.assert_allclose(got.reshape(-1, want.shape[-1]), want.numpy(), atol=1e-5)
     monkeypatch.setattr(merge_model, "PIXEL_BLOCK", 13 * 23)
-    np.testing.assert_array_equal(model.probabilities(features), got)  # one block: the same
+    # one block: the same to float32 rounding (a matrix product's kernel may depend on its
+    # number of rows: 1 of 1196 values 6e-8 apart on an AVX-512 host)
+    np.testing.assert_allclose(model.probabilities(features), got, rtol=1e-6, atol=1e-12)
 
 
 def test_the_maps_hold_the_rules_merge_whatever_the_default(tmp_path):
