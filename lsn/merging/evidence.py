@@ -24,6 +24,7 @@ from scipy import ndimage
 from lsn.classical.base import ClassicalDisparity
 from lsn.classical.fill import fill_holes
 from lsn.merging.base import box_mean, grey_image, matching_cost
+from lsn.workers import single_threaded_workers
 
 FEATURES = ("network", "other", "classical valid", "gap", "relative gap",
             "network confidence", "classical confidence", "network cost", "other cost",
@@ -50,15 +51,24 @@ def _roughness(disparity: np.ndarray, size: int = 5) -> np.ndarray:
     return np.sqrt(np.maximum(box_mean(disparity * disparity, size) - mean ** 2, 0.0))
 
 
-def _lidar_channels(lidar: np.ndarray | None, network: np.ndarray, other: np.ndarray
-                    ) -> list[np.ndarray]:
-    """distance, gaps (px / 10 and relative) of both candidates, above the scan, (H, W) each."""
-    shape = network.shape
+def _nearest_lidar(lidar: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(distance, nearest): each pixel's distance to the nearest Lidar point (px) and that
+    point's disparity, (H, W) each (SciPy's exact distance transform); None without a point."""
     if lidar is None or not (lidar > 0).any():
+        return None
+    distance, index = ndimage.distance_transform_edt(lidar <= 0, return_indices=True)
+    return distance, lidar[index[0], index[1]]
+
+
+def _lidar_channels(lidar: np.ndarray | None, near: tuple[np.ndarray, np.ndarray] | None,
+                    network: np.ndarray, other: np.ndarray) -> list[np.ndarray]:
+    """distance, gaps (px / 10 and relative) of both candidates, above the scan, (H, W) each;
+    ``near``: :func:`_nearest_lidar` of ``lidar``."""
+    shape = network.shape
+    if near is None:
         return [np.ones(shape), np.full(shape, 5.0), np.full(shape, 5.0), np.ones(shape),
                 np.ones(shape), np.ones(shape)]
-    distance, index = ndimage.distance_transform_edt(lidar <= 0, return_indices=True)
-    nearest = lidar[index[0], index[1]]
+    distance, nearest = near
     far = distance > LIDAR_REACH
     out = [np.minimum(distance, LIDAR_REACH) / LIDAR_REACH]
     for scale, top in ((10.0, 5.0), (None, 1.0)):
@@ -96,23 +106,33 @@ def evidence(network: np.ndarray, classical: ClassicalDisparity, left: np.ndarra
     grey = [grey_image(x, n, shape) for x, n in ((left, "left"), (right, "right"))]
     valid = np.asarray(classical.valid, bool)
     d_cls = np.where(valid, classical.disparity, 0.0).astype(np.float32)
-    fill = fill_holes(d_cls) if (d_cls > 0).any() else network.copy()  # nothing to fill from
-    other = np.where(valid, d_cls, fill).astype(np.float32)
-    cost_net = matching_cost(*grey, network) if network_cost is None else network_cost
-    cost_other = matching_cost(*grey, other)
+
+    def background() -> tuple:  # the other candidate, and what is measured on it
+        fill = fill_holes(d_cls) if (d_cls > 0).any() else network.copy()  # nothing to fill
+        other = np.where(valid, d_cls, fill).astype(np.float32)
+        gradient = np.hypot(ndimage.sobel(grey[0], 1), ndimage.sobel(grey[0], 0))
+        return fill, other, matching_cost(*grey, other), _roughness(other), gradient
+
+    def own() -> tuple:  # what needs neither the matcher's fill nor the other candidate
+        cost = matching_cost(*grey, network) if network_cost is None else network_cost
+        return cost, _roughness(network), _nearest_lidar(lidar)
+
+    # two independent halves at once (NumPy, SciPy and OpenCV let go of the GIL in them:
+    # 0.8x the evidence's time on a KITTI frame, 2 threads), about even with the distance
+    # transform in the second
+    (fill, other, cost_other, rough_other, gradient), (cost_net, rough_net, near) = \
+        single_threaded_workers(lambda k: (background, own)[k](), 2)
     finite = cost_net[np.isfinite(cost_net)]
     scale = (float(np.median(finite)) if finite.size else 1.0) + 1e-3
     cost_net, cost_other = _clip(cost_net / scale, 0.0, 8.0), _clip(cost_other / scale, 0.0, 8.0)
-    gradient = np.hypot(ndimage.sobel(grey[0], 1), ndimage.sobel(grey[0], 0))
     gradient = _clip(gradient / (float(gradient.mean()) + 1e-3), 0.0, 8.0)
     gap = np.abs(network - other)
     channels = [network / width, other / width, valid, _clip(gap / 10.0, 0.0, 5.0),
                 _clip(gap / np.maximum(network, 1.0), 0.0, 2.0), network_confidence,
                 np.where(valid, classical.confidence, 0.0), cost_net, cost_other,
                 _clip(cost_other - cost_net, -8.0, 8.0), gradient,
-                _clip(_roughness(network) / 10.0, 0.0, 5.0),
-                _clip(_roughness(other) / 10.0, 0.0, 5.0),
-                *_lidar_channels(lidar, network, other),
+                _clip(rough_net / 10.0, 0.0, 5.0), _clip(rough_other / 10.0, 0.0, 5.0),
+                *_lidar_channels(lidar, near, network, other),
                 np.broadcast_to(np.arange(height, dtype=np.float32)[:, None] / height, shape)]
     assert len(channels) == len(FEATURES)
     # a plane each, then one transpose: 4x faster than writing the channels strided
