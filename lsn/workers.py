@@ -9,7 +9,10 @@ each wait can last one of the scheduler's time slices: session 17 measured the s
 rows of a KITTI frame at 2.7-4.9 s on two busy cores against 0.08 s idle. Pieces taken one
 by one by as many single-threaded workers as torch has threads never wait for each other:
 the same work, each piece's operations the same on one thread (the same values, where an
-operation's result does not depend on how many threads share it).
+operation's result does not depend on how many threads share it). The workers also run a
+few independent pieces of NumPy, SciPy and OpenCV work side by side, as many as torch's
+threads allow, where those libraries let go of Python's lock (the merge's evidence,
+:func:`lsn.merging.evidence.evidence`).
 """
 
 from __future__ import annotations
