@@ -169,14 +169,14 @@ def kept_memory_rows(frame: tuple, top: int, net: torch.nn.Module, repeats: int)
     kept = "freed memory kept (lsn.keep_freed_memory(), the lsn command's setting)"
     pairs = alternating({"sgbm": lambda: sgbm.compute(*grey), "fuse": fused}, repeats)
     ratios = np.array(pairs["fuse"]) / np.array(pairs["sgbm"])
-    low, high = np.quantile(ratios, [0.0, 1.0])
     return [f"| {label}, {kept} | OpenCV SGBM | {reference:.3f} | 1.0 | {peak_mb():.0f} |",
             f"| {label}, {kept} | lsn.fuse(model=net) | {seconds:.3f} | "
             f"{seconds / reference:.1f} | {peak_mb():.0f} |",
             f"| {label}, {kept}, the two called in turn {repeats} times (each pair's ratio: "
             f"median [least, most]) | lsn.fuse(model=net); OpenCV SGBM | "
             f"{np.median(pairs['fuse']):.3f}; {np.median(pairs['sgbm']):.3f} | "
-            f"{np.median(ratios):.1f} [{low:.1f}, {high:.1f}] | {peak_mb():.0f} |"]
+            f"{np.median(ratios):.1f} [{ratios.min():.1f}, {ratios.max():.1f}] | "
+            f"{peak_mb():.0f} |"]
 
 
 def main(argv: list[str] | None = None) -> str:

@@ -35,7 +35,6 @@ import numpy as np
 import torch
 
 from lsn.classical import census_sgm_numba
-from lsn.classical.fill import fill_holes
 from lsn.data.noise import ERROR_MODELS
 from lsn.data.validation import validation_scenes
 from lsn.files import atomic_write_bytes
@@ -136,8 +135,7 @@ def cross_channels(scene: Any) -> np.ndarray:
     with _kept(found):
         m = fit.scene_maps(scene)
     valid = m.classical.valid
-    d_cls = np.where(valid, m.classical.disparity, 0.0).astype(np.float32)
-    other = np.where(valid, d_cls, fill_holes(d_cls) if (d_cls > 0).any() else m.network)
+    other = np.where(valid, m.classical.disparity, m.fill)  # the evidence's other candidate
     mass = mass_within(found["scores"], [other.astype(np.float32), m.network],
                        m.network.shape)
     return np.stack([sgm_ratio(found["S"], m.network), sgm_ratio(found["S"], other),

@@ -174,8 +174,9 @@ def checked_lidar(left: np.ndarray, right: np.ndarray, max_disparity: float, lid
     """``lidar`` (H, W) px without the points stereo alone contradicts: where OpenCV's SGBM
     (:meth:`lsn.classical.sgbm.SGBM.left_disparity`: the left view with OpenCV's own
     left-right check, one run, no Lidar) is valid and more than ``threshold`` px away from
-    the point. Points where it is not valid stay. ``left``, ``right``: the pair, uint8 (H, W, 3) or (H, W); matched in grey (about
-    0.25 s on a KITTI frame, 0.6 s in colour, the same figures on the tune split)."""
+    the point. Points where it is not valid stay. ``left``, ``right``: the pair, uint8
+    (H, W, 3) or (H, W); matched in grey (0.06-0.13 s on a KITTI frame on two cores; in
+    colour 2.4x that, for the same figures on the tune split)."""
     grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) if x.ndim == 3 else x for x in (left, right)]
     found = SGBM().left_disparity(*grey, max_disparity)  # NaN where not valid: never wrong
     wrong = (lidar > 0) & (np.abs(lidar - found) > threshold)

@@ -131,7 +131,6 @@ def test_disp12_off_and_check_off_keeps_more():
     assert out.valid.mean() >= sgbm(left, right, 32).valid.mean()
 
 
-
 def test_left_disparity_is_the_unchecked_call_without_its_confidence():
     """SGBM.left_disparity (lsn.fuse's Lidar check): the values sgbm(lr_check=False) keeps,
     NaN where it keeps none, from one OpenCV run."""
@@ -141,6 +140,7 @@ def test_left_disparity_is_the_unchecked_call_without_its_confidence():
     assert alone.dtype == np.float32 and alone.shape == left.shape[:2]
     assert 0 < np.isnan(alone).sum() and np.array_equal(np.isfinite(alone), full.valid)
     np.testing.assert_array_equal(alone[full.valid], full.disparity[full.valid])
+
 
 # -- confidence ------------------------------------------------------------------------------
 def test_confidence_ranks_errors():
